@@ -1,0 +1,98 @@
+# The slave's fixed-rate velocity loop: per wheel, counts -> speed estimate -> PI -> motor, with tick timing stats.
+import math
+
+TWO_PI = 2.0 * math.pi
+
+
+class Wheel:
+    """One wheel's loop. `sign` maps encoder counts to forward-positive wheel angle (+1 or -1)."""
+
+    def __init__(self, decoder, estimator, pi, motor, sign=1, hint_on=12.0, hint_off=8.0, use_hint=True):
+        self.decoder = decoder
+        self.estimator = estimator
+        self.pi = pi
+        self.motor = motor
+        self.sign = sign
+        self.hint_on = hint_on  # rad/s: above this, callbacks count in the direction of travel
+        self.hint_off = hint_off  # rad/s: below this, the channels decide again
+        self.use_hint = use_hint
+        self.setpoint = 0.0  # rad/s
+        self.speed = 0.0  # rad/s, estimated
+        self.enabled = True
+        self._rad_per_count = TWO_PI / decoder.counts_per_rev
+        self._last = decoder.count
+
+    def count(self):
+        return self.sign * self.decoder.count
+
+    def update(self, dt_us):
+        raw = self.decoder.count
+        delta = raw - self._last
+        self._last = raw
+        if self.use_hint and dt_us > 0:
+            fast = delta * self._rad_per_count * 1e6 / dt_us  # rad/s over the last tick, encoder sign
+            if fast > self.hint_on:
+                self.decoder.hint = 1
+            elif fast < -self.hint_on:
+                self.decoder.hint = -1
+            elif -self.hint_off < fast < self.hint_off:
+                self.decoder.hint = 0
+        self.speed = self.estimator.update(self.sign * raw, dt_us)
+        if not self.enabled:
+            return
+        duty = self.pi.update(self.setpoint, self.speed, dt_us * 1e-6)
+        self.motor.set_duty(duty)
+
+    def stop(self):
+        self.setpoint = 0.0
+        self.pi.reset()
+        self.motor.coast()
+
+
+class VelocityLoop:
+    """Runs `tick()` every `period_us` from whatever calls `poll()`; counts overruns and the worst lateness."""
+
+    def __init__(self, clock, wheels, period_us):
+        if not 5000 <= period_us <= 10000:
+            raise ValueError("loop rate must be 100 to 200 Hz")
+        self.clock = clock
+        self.wheels = wheels
+        self.period_us = period_us
+        self.ticks = 0
+        self.overruns = 0  # ticks that started a whole period late (the schedule is then re-based)
+        self.jitter_max_us = 0  # worst lateness of a tick against its schedule
+        now = clock.ticks_us()
+        self._next = clock.ticks_add(now, period_us)
+        self._last = now
+
+    def poll(self):
+        """Run one tick if it is due; returns True when it ran. Call from the main loop as often as possible."""
+        clock = self.clock
+        now = clock.ticks_us()
+        late = clock.ticks_diff(now, self._next)
+        if late < 0:
+            return False
+        if late > self.jitter_max_us:
+            self.jitter_max_us = late
+        if late >= self.period_us:
+            self.overruns += 1
+            self._next = clock.ticks_add(now, self.period_us)
+        else:
+            self._next = clock.ticks_add(self._next, self.period_us)
+        dt_us = clock.ticks_diff(now, self._last)
+        self._last = now
+        for wheel in self.wheels:
+            wheel.update(dt_us)
+        self.ticks += 1
+        return True
+
+    def next_due(self):
+        return self._next
+
+    def set_setpoints(self, left, right):
+        self.wheels[0].setpoint = left
+        self.wheels[1].setpoint = right
+
+    def stop(self):
+        for wheel in self.wheels:
+            wheel.stop()

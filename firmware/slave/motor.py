@@ -1,0 +1,54 @@
+# H-bridge motor driver: signed duty to enable-PWM duty 0..1023 plus direction pin(s); off from construction.
+#
+# L298N wiring per docs/pins.md: EN carries the PWM, IN1 the direction and IN2 = NOT IN1 through an inverter, so one
+# pin per motor gives forward/reverse/coast. A second direction pin (IN2 driven directly) also allows braking.
+# Dead-zone compensation maps |duty| 1..1023 onto comp..1023, so that the controller's saturation limit stays the
+# motor's real one (an additive offset would hide the last `comp` counts of saturation from the anti-windup).
+MAX_DUTY = 1023
+
+
+class Motor:
+    def __init__(self, pwm, dir_pin, dir_pin_b=None, deadzone_comp=0, invert=False):
+        self._pwm = pwm
+        self._dir = dir_pin
+        self._dir_b = dir_pin_b
+        pwm.duty(0)  # first: the motor is off before anything else happens
+        dir_pin.value(0)
+        if dir_pin_b is not None:
+            dir_pin_b.value(1)
+        self.deadzone_comp = deadzone_comp
+        self.invert = invert
+        self.duty = 0  # signed duty actually applied, -1023..1023
+
+    def set_duty(self, duty):
+        """duty: signed, -1023..1023 (clipped); returns the signed PWM duty applied."""
+        d = int(duty)
+        if d > MAX_DUTY:
+            d = MAX_DUTY
+        elif d < -MAX_DUTY:
+            d = -MAX_DUTY
+        mag = d if d >= 0 else -d
+        comp = self.deadzone_comp
+        if comp and mag:
+            mag = comp + (mag * (MAX_DUTY - comp)) // MAX_DUTY
+        forward = (d >= 0) != self.invert
+        self._dir.value(1 if forward else 0)
+        if self._dir_b is not None:
+            self._dir_b.value(0 if forward else 1)
+        self._pwm.duty(mag)
+        self.duty = mag if d >= 0 else -mag
+        return self.duty
+
+    def coast(self):
+        self._pwm.duty(0)
+        self.duty = 0
+
+    def brake(self):
+        """Short the motor (IN1 = IN2, EN high) when both direction pins are wired; coast otherwise."""
+        if self._dir_b is None:
+            self.coast()
+            return
+        self._dir.value(0)
+        self._dir_b.value(0)
+        self._pwm.duty(MAX_DUTY)
+        self.duty = 0

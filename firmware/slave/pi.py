@@ -1,0 +1,81 @@
+# PI velocity controller with selectable anti-windup: none, clamping, and the dissertation's static AWC.
+#
+# v = kp*e + I is the unsaturated output, u = sat(v) what the motor driver gets (duty, -1023..1023).
+#   none:   dI/dt = ki*e
+#   clamp:  dI/dt = ki*e, except while saturated with e pushing further into saturation (conditional integration)
+#   static: dI/dt = ki*e + awc_gain*(u - v), a static gain on the saturation excess fed back into the integrator
+#           (back-calculation with awc_gain = 1/Tt; docs/anti-windup.md maps it to the dissertation's form).
+try:
+    from micropython import const
+except ImportError:
+    def const(x):  # type: ignore[misc]
+        return x
+
+AWC_NONE = const(0)
+AWC_CLAMP = const(1)
+AWC_STATIC = const(2)
+AWC_NAMES = ("none", "clamp", "static")
+
+
+def awc_from_name(name):
+    if name not in AWC_NAMES:
+        raise ValueError("anti-windup must be none, clamp or static")
+    return AWC_NAMES.index(name)
+
+
+class PI:
+    def __init__(self, kp, ki, awc=AWC_STATIC, awc_gain=0.0, out_min=-1023.0, out_max=1023.0):
+        if out_min >= out_max:
+            raise ValueError("PI output limits must satisfy min < max")
+        self.kp = kp
+        self.ki = ki
+        self.awc = awc
+        self.awc_gain = awc_gain  # 1/s
+        self.out_min = out_min
+        self.out_max = out_max
+        self.integral = 0.0  # duty
+        self.unsaturated = 0.0  # v, duty
+        self.output = 0.0  # u = sat(v), duty
+        self.saturated = False
+        self._error = 0.0
+
+    def reset(self):
+        self.integral = 0.0
+        self.unsaturated = 0.0
+        self.output = 0.0
+        self.saturated = False
+        self._error = 0.0
+
+    def enable(self, output, error):
+        """Bumpless start: seed the integrator so that the first output equals the duty already applied."""
+        self.integral = output - self.kp * error
+        self._error = error
+
+    def set_gains(self, kp, ki, awc_gain):
+        """Change gains at run time without a step in the output (the P change is absorbed by the integrator)."""
+        self.integral += (self.kp - kp) * self._error
+        self.kp = kp
+        self.ki = ki
+        self.awc_gain = awc_gain
+
+    def update(self, setpoint, measured, dt):
+        e = setpoint - measured
+        v = self.kp * e + self.integral
+        u = v
+        if u > self.out_max:
+            u = self.out_max
+        elif u < self.out_min:
+            u = self.out_min
+        awc = self.awc
+        if awc == AWC_STATIC:
+            self.integral += (self.ki * e + self.awc_gain * (u - v)) * dt
+        elif awc == AWC_CLAMP:
+            if not ((v > self.out_max and e > 0) or (v < self.out_min and e < 0)):
+                self.integral += self.ki * e * dt
+        else:
+            self.integral += self.ki * e * dt
+        self._error = e
+        self.unsaturated = v
+        self.output = u
+        self.saturated = u != v
+        return u

@@ -1,0 +1,91 @@
+# Quadrature decoding of one wheel encoder from scheduled pin interrupts: x4, x2 and x1 modes.
+#
+# The handlers are integer-only and allocation-free: they read both channels in one access to the GPIO input
+# register (`port[addr]`, machine.mem32 at GPIO_IN on the board, an array in the simulator), look the step up and
+# add it. On the ESP8266 a handler runs ~0.1 ms after its edge (scheduled, not hard), so at speed the other channel
+# may already have moved when it is read; above a few rad/s the control tick therefore sets `hint` to the
+# direction of travel and every callback counts one step that way (docs/encoders.md has the numbers).
+try:
+    from micropython import const
+except ImportError:  # CPython: const is the identity
+    def const(x):  # type: ignore[misc]
+        return x
+
+X4 = const(4)  # both edges of A and B: 1560 counts/rev on the 390-line encoder
+X2 = const(2)  # both edges of A: 780 counts/rev
+X1 = const(1)  # rising edge of A: 390 counts/rev
+MODES = (X4, X2, X1)
+
+# Channel state s = A<<1 | B; forward (A leads B) runs 0 -> 2 -> 3 -> 1 -> 0.
+# _STEP[prev<<2 | new] is the step plus one: 0 = -1, 1 = none, 2 = +1, 3 = impossible (a state was skipped).
+_STEP = b"\x01\x00\x02\x03\x02\x01\x03\x00\x00\x03\x01\x02\x03\x02\x00\x01"
+_IMPOSSIBLE = const(3)
+
+
+class QuadratureDecoder:
+    """Counts one encoder. `count` (signed, in counts of this mode) and `missed` only ever grow from the handlers."""
+
+    def __init__(self, pin_a, pin_b, port, addr, bit_a, bit_b, mode=X1, hard=False):
+        if mode not in MODES:
+            raise ValueError("decode mode must be 4, 2 or 1")
+        self.mode = mode
+        self.counts_per_rev = 390 * mode
+        self.count = 0
+        self.missed = 0  # impossible transitions: an edge was lost or read too late
+        self.hint = 0  # +1/-1: direction of travel set by the control tick when fast; 0: decide from the channels
+        self._port = port
+        self._addr = addr
+        self._bit_a = bit_a
+        self._bit_b = bit_b
+        v = port[addr]
+        self._a = (v >> bit_a) & 1
+        self._state = (self._a << 1) | ((v >> bit_b) & 1)
+        both = pin_a.IRQ_RISING | pin_a.IRQ_FALLING
+        if mode == X4:
+            handler = self._edge_x4
+            pin_b.irq(handler=handler, trigger=both, hard=hard)
+        elif mode == X2:
+            handler = self._edge_x2
+        else:
+            handler = self._edge_x1
+        pin_a.irq(handler=handler, trigger=pin_a.IRQ_RISING if mode == X1 else both, hard=hard)
+
+    def _edge_x4(self, pin):
+        v = self._port[self._addr]
+        s = (((v >> self._bit_a) & 1) << 1) | ((v >> self._bit_b) & 1)
+        d = self.hint
+        if d:
+            self.count += d
+        else:
+            d = _STEP[(self._state << 2) | s]
+            if d == _IMPOSSIBLE:
+                self.missed += 1
+            else:
+                self.count += d - 1
+        self._state = s
+
+    def _edge_x2(self, pin):
+        v = self._port[self._addr]
+        a = (v >> self._bit_a) & 1
+        d = self.hint
+        if d:
+            self.count += d
+        elif a == self._a:  # A did not change since the last callback: an edge was lost or read late
+            self.missed += 1
+        elif a ^ ((v >> self._bit_b) & 1):
+            self.count += 1
+        else:
+            self.count -= 1
+        self._a = a
+
+    def _edge_x1(self, pin):
+        v = self._port[self._addr]
+        d = self.hint
+        if d:
+            self.count += d
+        elif not (v >> self._bit_a) & 1:  # A already low again: read too late to tell the direction
+            self.missed += 1
+        elif (v >> self._bit_b) & 1:
+            self.count -= 1
+        else:
+            self.count += 1

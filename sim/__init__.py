@@ -1,0 +1,1 @@
+# The simulator: fakes of the ESP8266 hardware the firmware is handed, and the physics behind them.
