@@ -91,6 +91,10 @@ class IrqService:
             self._popped_end = out[-1][0] - self.read_delay + self.service
         return out
 
+    def pending(self):
+        """Accepted callbacks whose handler has not run yet: (read_time, source) in order."""
+        return tuple(self._runs)
+
     def cpu_free_at(self, t):
         """When the main program gets the CPU at or after t: after the callback running at t, or a GC pause."""
         free = t
@@ -100,7 +104,8 @@ class IrqService:
             start = read - self.read_delay
             if start > t:
                 break
-            free = start + self.service
+            if start + self.service > free:
+                free = start + self.service
         g = self._next_gc
         if g <= free < g + self.gc_pause:
             free = g + self.gc_pause

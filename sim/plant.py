@@ -2,12 +2,12 @@
 #
 # Conventions (BRIEF section 7, as MATLAB's idnlhw uses them): the input block clips duty to +-1023, then gives 0 for
 # |u| <= d and u - d*sign(u) beyond; the linear block has steady-state gain K on that; the output block clips wheel
-# speed to +-omega_max. Between control ticks the duty is constant, so the linear block is advanced in closed form
-# (exponential of the state matrix), sampled on a few sub-steps for the angle and the encoder edge times.
+# speed to +-omega_max. Between control ticks the duty is constant, so the linear block is evaluated in closed form
+# at any instants (first order: one exponential; second order: its modal form); the angle integrates the clipped
+# speed between those samples (trapezoid; the speed is smooth on the 1 ms scale of the samples).
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 MAX_DUTY = 1023.0
 
@@ -34,7 +34,7 @@ def input_block(duty, deadzone):
 
 
 class MotorPlant:
-    """One wheel. `advance(duty, h_us, n)` returns the clipped speed and the angle at n+1 equally spaced instants."""
+    """One wheel. `sample(u, t)` evaluates a constant-input segment at offsets t (s); `commit(t)` moves to offset t."""
 
     def __init__(self, params, coupling=0.0, noise_rad_s=0.0, rng=None):
         self.order = int(params["order"])
@@ -46,53 +46,58 @@ class MotorPlant:
         self.wn = float(params.get("wn", DEFAULT_MOTOR["wn"]))
         self.deadzone = float(params["deadzone_duty"])
         self.omega_max = float(params["omega_max_rad_s"])
-        if self.K <= 0 or self.tau <= 0 or self.omega_max <= 0 or self.deadzone < 0:
-            raise ValueError("motor model needs K, tau_s, omega_max_rad_s > 0 and deadzone_duty >= 0")
+        if self.K <= 0 or self.tau <= 0 or self.omega_max <= 0 or self.deadzone < 0 or self.wn <= 0 or self.zeta <= 0:
+            raise ValueError("motor model needs K, tau_s, wn, zeta, omega_max_rad_s > 0 and deadzone_duty >= 0")
         self.coupling = coupling  # fraction of the other wheel's dead-zoned duty that reaches this one
-        self.noise = noise_rad_s  # process noise, rad/s (std) added to the linear state every advance
+        self.noise = noise_rad_s  # process noise, rad/s (std) added to the linear state at every segment
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.state = np.zeros(2)  # linear block: speed (rad/s) and, for order 2, its derivative
         self.theta = 0.0  # wheel angle, rad
-        self._cache = {}
-        if self.order == 1:
-            self._A = np.array([[-1.0 / self.tau, 0.0], [0.0, 0.0]])
-        else:
-            self._A = np.array([[0.0, 1.0], [-self.wn * self.wn, -2.0 * self.zeta * self.wn]])
+        if self.order == 2:
+            z = self.zeta if abs(self.zeta - 1.0) > 1e-3 else 1.0 - 1e-3  # modal form needs distinct poles
+            a = np.array([[0.0, 1.0], [-self.wn * self.wn, -2.0 * z * self.wn]])
+            lam, vec = np.linalg.eig(a.astype(complex))
+            self._lam = lam
+            self._vec = vec
+            self._vinv = np.linalg.inv(vec)
+        self._seg = None
 
     @property
     def omega(self):
         return float(min(self.omega_max, max(-self.omega_max, self.state[0])))
 
-    def _powers(self, h_us, n):
-        key = (h_us, n)
-        p = self._cache.get(key)
-        if p is None:
-            phi = expm(self._A * (h_us * 1e-6))
-            p = np.empty((n + 1, 2, 2))
-            p[0] = np.eye(2)
-            for k in range(1, n + 1):
-                p[k] = p[k - 1] @ phi
-            if len(self._cache) > 64:
-                self._cache.clear()
-            self._cache[key] = p
-        return p
+    def _linear(self, x0, x_ss, t):
+        """Linear-block state at offsets t (s) from x0 under a constant input with equilibrium x_ss: (len(t), 2)."""
+        if self.order == 1:
+            out = np.zeros((t.size, 2))
+            out[:, 0] = x_ss[0] + (x0[0] - x_ss[0]) * np.exp(-t / self.tau)
+            return out
+        modal = self._vinv @ (x0 - x_ss)
+        return x_ss + ((np.exp(np.outer(t, self._lam)) * modal) @ self._vec.T).real
 
-    def advance(self, u_in, h_us, n):
-        """u_in: linear-block input (dead-zoned duty, minus load, plus coupling), constant over n sub-steps of h_us."""
-        x_ss = np.array([self.K * u_in, 0.0])
+    def sample(self, u_in, t):
+        """u_in: linear-block input (dead-zoned duty, minus load, plus coupling) held from offset 0; t: increasing
+        offsets (s), t[0] = 0. Returns (omega, theta) at t: clipped speed (rad/s) and angle (rad). Commits nothing."""
         if self.noise:
             self.state[0] += self.noise * self.rng.standard_normal()
-        p = self._powers(h_us, n)
-        xs = p @ (self.state - x_ss) + x_ss  # (n+1, 2)
-        self.state = xs[-1].copy()
+        x_ss = np.array([self.K * u_in, 0.0])
+        xs = self._linear(self.state, x_ss, t)
         omega = np.clip(xs[:, 0], -self.omega_max, self.omega_max)
-        h = h_us * 1e-6
-        theta = np.empty(n + 1)
+        theta = np.empty(t.size)
         theta[0] = self.theta
-        np.cumsum((omega[1:] + omega[:-1]) * (0.5 * h), out=theta[1:])
+        np.cumsum((omega[1:] + omega[:-1]) * (0.5 * np.diff(t)), out=theta[1:])
         theta[1:] += self.theta
-        self.theta = float(theta[-1])
+        self._seg = (self.state.copy(), x_ss, t, omega, theta)
         return omega, theta
+
+    def commit(self, t_end):
+        """End the sampled segment at offset t_end (s), which lies within it."""
+        x0, x_ss, t, omega, theta = self._seg
+        self.state = self._linear(x0, x_ss, np.array([t_end]))[0]
+        # the angle as the encoder saw it: linear between samples, so edges and levels stay consistent
+        self.theta = float(np.interp(t_end, t, theta))
+        self._seg = None
+        return self.theta
 
 
 def first_order_step(K, tau, u, t):

@@ -3,6 +3,8 @@
 # Each control period: the duty the firmware left on the H-bridge drives both plants in closed form; the angle gives
 # exact edge times; edges on pins with an IRQ go through the scheduler model; the callbacks run the firmware's own
 # handlers with the pin levels of the moment they read them; then the firmware's loop ticks when the CPU is free.
+import math
+
 import numpy as np
 
 from sim.encoder import Encoder
@@ -34,10 +36,8 @@ class SlaveSim:
         bank = PwmBank()
         self.encoders = [Encoder(), Encoder()]
         self._tables = [_bits_table(a, b) for a, b in ENC_BITS]
-        self._enc_mask = 0
-        for w in range(2):
-            self._enc_mask |= int(self._tables[w][3])
-        self._set_enc_levels(self.encoders[0].state(), self.encoders[1].state())
+        self._enc_mask = int(self._tables[0][3] | self._tables[1][3])
+        self._set_enc_levels()
         self.enc_pins = [(SimPin(self.port, a), SimPin(self.port, b)) for a, b in ENC_BITS]
         pwms = [SimPWM(bank, SimPin(self.port, bit, SimPin.OUT, 0)) for bit in PWM_BITS]
         dirs = [SimPin(self.port, bit, SimPin.OUT, 0) for bit in DIR_BITS]
@@ -57,74 +57,91 @@ class SlaveSim:
         self.bridges = [HBridge(pwms[w], dirs[w]) for w in range(2)]
         self.plants = [MotorPlant(motors.get(side, DEFAULT_MOTOR), coupling, noise_rad_s, self.rng)
                        for side in ("l", "r")]
-        self.load = load  # optional f(t_s) -> (load_l, load_r) in equivalent duty, opposing the drive
+        self.load = load  # optional f(t_s) -> (load_l, load_r) in equivalent duty, subtracted from the drive
         self.irq = IrqService(irq)
-        # IRQ sources in the order the firmware registered them: source id = wheel * 2 + channel
+        # IRQ sources as the firmware registered them on the pins: source id = 4 * backward + 2 * wheel + channel
+        # (the direction rides along only so that counts_lost can leave out callbacks still queued)
         self._handlers = []
-        self._triggers = np.zeros((4, 2), dtype=bool)  # [source, rising?] -> raises an IRQ
         for w in range(2):
-            for ch in range(2):
-                pin = self.enc_pins[w][ch]
-                self._handlers.append((pin.handler, pin))
-                self._triggers[w * 2 + ch, 1] = bool(pin.trigger & SimPin.IRQ_RISING)
-                self._triggers[w * 2 + ch, 0] = bool(pin.trigger & SimPin.IRQ_FALLING)
-        self.ideal_counts = [0, 0]  # what a decoder with no latency and no queue would count, per wheel
+            self.encoders[w].set_triggers({ch: self.enc_pins[w][ch].trigger for ch in range(2)})
+        for src in range(8):
+            pin = self.enc_pins[(src >> 1) & 1][src & 1]
+            self._handlers.append((pin.handler, pin))
+        self.ideal_counts = [0, 0]  # what a decoder with no latency and no queue counts: +1 forward, -1 backward
         self.t_us = 0.0  # simulator time of the last firmware tick
 
-    def _set_enc_levels(self, s_l, s_r):
+    def _set_enc_levels(self):
         regs = self.port.regs
+        s_l, s_r = self.encoders[0].state(), self.encoders[1].state()
         regs[0] = (regs[0] & ~self._enc_mask) | int(self._tables[0][s_l]) | int(self._tables[1][s_r])
 
-    def _drive(self, t0, t1):
-        """Advance both plants from t0 to t1 (us) under the present H-bridge duties; offer the IRQ edges."""
-        n = SUBSTEPS
-        h = (t1 - t0) / n
-        t = t0 + h * np.arange(n + 1)
+    def _segment(self, t0, target):
+        """Drive both plants from t0 under the present duties until the CPU is free at or after `target`; offers
+        the IRQ edges on the way. Returns (t_end, samples) with samples per wheel as (t_us, theta) up to t_end."""
+        irq = self.irq
+        horizon = target + irq.service + 1.0
+        t = np.empty(SUBSTEPS + 2)
+        t[: SUBSTEPS + 1] = np.linspace(t0, target, SUBSTEPS + 1)
+        t[-1] = horizon
+        rel = (t - t0) * 1e-6
         u = [input_block(b.signed_duty(), p.deadzone) for b, p in zip(self.bridges, self.plants)]
         if self.load is not None:
             ld = self.load(t0 * 1e-6)
-            u = [u[w] - ld[w] for w in range(2)]
-        segs = []
-        all_t = []
-        all_src = []
+            u = [u[0] - ld[0], u[1] - ld[1]]
+        thetas, edges = [], []
         for w in range(2):
             p = self.plants[w]
-            uin = u[w] + p.coupling * u[1 - w]
-            _, theta = p.advance(uin, h, n)
+            _, theta = p.sample(u[w] + p.coupling * u[1 - w], rel)
+            thetas.append(theta)
             enc = self.encoders[w]
-            start_state = enc.state()
-            times, states, channel, direction = enc.edges(t, theta)
-            segs.append((times, states, start_state))
-            if times.size:
-                level = np.where(channel == 0, states >> 1, states & 1)  # the changed channel's new level
-                src = w * 2 + channel
-                raises = self._triggers[src, level]
-                self.ideal_counts[w] += int(direction[raises].sum())
-                all_t.append(times[raises])
-                all_src.append(src[raises])
-        if all_t:
-            tt = np.concatenate(all_t)
-            ss = np.concatenate(all_src)
-            if len(all_t) > 1:
-                order = np.argsort(tt, kind="stable")
-                tt = tt[order]
-                ss = ss[order]
-            self.irq.offer(tt.tolist(), ss.tolist())
-        return segs
+            level = enc.level
+            times, bounds, back = enc.irq_edges(t, theta)
+            enc.level = level  # committed below, once the segment's end is known
+            edges.append((times, w * 2 + 1 - (bounds & 1) + 4 * back))
+        self._offer(edges, t0 - 1.0, target)
+        free = irq.cpu_free_at(target)
+        t_end = min(free, horizon)
+        self._offer(edges, target, t_end)
+        samples = []
+        for w in range(2):
+            theta_end = self.plants[w].commit((t_end - t0) * 1e-6)
+            enc = self.encoders[w]
+            keep = t < t_end
+            ts = np.append(t[keep], t_end)
+            th = np.append(thetas[w][keep], theta_end)
+            enc.level = int(math.floor(theta_end / enc.step))
+            samples.append((ts, th))
+        return t_end, free, samples
 
-    def _callbacks(self, segs, t_end):
+    def _offer(self, edges, after, upto):
+        ts, ss = [], []
+        for times, src in edges:
+            if times.size:
+                m = (times > after) & (times <= upto)
+                if m.any():
+                    ts.append(times[m])
+                    ss.append(src[m])
+        if not ts:
+            return
+        tt = np.concatenate(ts)
+        sr = np.concatenate(ss)
+        for w in range(2):
+            mine = (sr >> 1) & 1 == w
+            back = int((mine & (sr >= 4)).sum())
+            self.ideal_counts[w] += int(mine.sum()) - 2 * back
+        if len(ts) > 1:
+            order = np.argsort(tt, kind="stable")
+            tt = tt[order]
+            sr = sr[order]
+        self.irq.offer(tt.tolist(), sr.tolist())
+
+    def _callbacks(self, samples, t_end):
         """Run the firmware's handlers for every callback that reads its pins before t_end."""
         due = self.irq.pop_due(t_end)
         if not due:
             return
         reads = np.array([r for r, _ in due])
-        st = []
-        for times, states, start_state in segs:
-            if times.size == 0:
-                st.append(np.full(reads.size, start_state, dtype=np.int64))
-                continue
-            idx = np.searchsorted(times, reads, side="right")
-            st.append(np.where(idx == 0, start_state, states[np.maximum(idx - 1, 0)]))
+        st = [self.encoders[w].state_at(samples[w][0], samples[w][1], reads) for w in range(2)]
         bits = (self._tables[0][st[0]] | self._tables[1][st[1]]).tolist()
         regs = self.port.regs
         base = regs[0] & ~self._enc_mask
@@ -133,24 +150,26 @@ class SlaveSim:
             handler, pin = handlers[src]
             regs[0] = base | b
             handler(pin)
-        self._set_enc_levels(self.encoders[0].state(), self.encoders[1].state())
+        self._set_enc_levels()
 
     def step(self):
         """Run the firmware up to and including its next control tick; returns the tick's simulator time (us)."""
         loop = self.loop
         t0 = self.t_us
-        due = float(self.clock.to_sim_us(loop.next_due()))
-        segs = self._drive(t0, due)
-        t1 = due
-        free = self.irq.cpu_free_at(due)
-        while free > t1:  # the CPU is busy with a callback or a GC pause: the tick starts late
-            more = self._drive(t1, free)
-            segs = [(np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]]), a[2]) for a, b in zip(segs, more)]
-            t1 = free
-            free = self.irq.cpu_free_at(t1)
-        self._callbacks(segs, t1)
-        self.clock.advance_to(int(t1))
-        self.t_us = float(int(t1))
+        target = float(self.clock.to_sim_us(loop.next_due()))
+        parts = []
+        while True:
+            t_end, free, samples = self._segment(t0, target)
+            parts.append(samples)
+            if free <= t_end:
+                break
+            t0, target = t_end, free  # a GC pause holds the CPU beyond this segment
+        if len(parts) > 1:
+            samples = [(np.concatenate([p[w][0] for p in parts]), np.concatenate([p[w][1] for p in parts]))
+                       for w in range(2)]
+        self._callbacks(samples, t_end)
+        self.clock.advance_to(math.ceil(t_end))
+        self.t_us = t_end
         if not loop.poll():
             raise RuntimeError("the firmware's loop did not tick when due")
         return self.t_us
@@ -159,8 +178,11 @@ class SlaveSim:
         self.loop.set_setpoints(left, right)
 
     def counts_lost(self):
-        """|ideal - decoded| per wheel, in counts of the decode mode."""
-        return [abs(self.ideal_counts[w] - self.loop.wheels[w].decoder.count) for w in range(2)]
+        """|ideal - decoded| per wheel, in counts of the decode mode, leaving out edges whose callback is queued."""
+        queued = [0, 0]
+        for _, src in self.irq.pending():
+            queued[(src >> 1) & 1] += -1 if src >= 4 else 1
+        return [abs(self.ideal_counts[w] - queued[w] - self.loop.wheels[w].decoder.count) for w in range(2)]
 
     def run(self, duration_s, setpoints, trace=None):
         """setpoints(t_s) -> (left, right) rad/s, applied before each tick. Records one row per tick."""

@@ -1,18 +1,19 @@
 # The slave's configuration and gains: defaults, and the checks a configuration must pass before it is used.
 #
 # Gains are per wheel: kp in duty per rad/s, ki in duty per rad, awc_gain in 1/s (back-calculation, see pi.py).
-# The defaults are pole placement (zeta 0.9, wn 20 rad/s) on the documented placeholder motor (K 0.055 rad/s per
-# duty, tau 0.1 s) until the motors are identified; docs/anti-windup.md shows how they were chosen.
+# The defaults suit the documented placeholder motor (K 0.055 rad/s per duty, tau 0.1 s) until the motors are
+# identified: kp = tau / (K * lambda) with lambda = 35 ms, Ti = 0.6 tau, awc_gain 30/s. docs/anti-windup.md has the
+# sweep behind them (the AWC gain trades step overshoot against windup-recovery undershoot).
 
-DEFAULT_GAINS = {"kp": 47.3, "ki": 727.0, "awc_gain": 60.0}
+DEFAULT_GAINS = {"kp": 51.9, "ki": 865.0, "awc_gain": 30.0}
 
 DEFAULTS = {
     "decode": 1,  # 4, 2 or 1 (docs/encoders.md: x1 is the finest mode that loses nothing at top speed)
     "direction_hint": True,
     "hint_on_rad_s": 12.0,
     "hint_off_rad_s": 8.0,
-    "estimator": "pll",  # "pll" (tracking loop) or "ma" (the dissertation's moving average)
-    "ma_window": 5,
+    "estimator": "ma",  # "ma" (the dissertation's moving average) or "pll" (tracking loop); docs/estimators.md
+    "ma_window": 2,
     "pll_bandwidth": 30.0,  # rad/s; must stay below loop_hz / 2
     "loop_hz": 100,
     "awc": "static",

@@ -1,0 +1,161 @@
+# The `ddr` command line: one entry point, subcommands, and the one place user errors become a one-line message.
+import argparse
+import json
+import sys
+
+from ddr.errors import DdrError
+
+AWC_CHOICES = ("none", "clamp", "static")
+
+
+def _progress(done, total):
+    sys.stderr.write("\r%d/%d" % (done, total) + ("\n" if done == total else ""))
+    sys.stderr.flush()
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return "inf" if v == float("inf") else "%.3g" % v
+    return str(v)
+
+
+def print_table(rows, columns):
+    cells = [[_fmt(r[c]) for c in columns] for r in rows]
+    widths = [max(len(c), *(len(row[i]) for row in cells)) for i, c in enumerate(columns)]
+    print("  ".join(c.ljust(w) for c, w in zip(columns, widths)))
+    for row in cells:
+        print("  ".join(v.ljust(w) for v, w in zip(row, widths)))
+
+
+def _sim_config(args):
+    cfg = {}
+    if args.decode is not None:
+        cfg["decode"] = args.decode
+    if args.estimator is not None:
+        cfg["estimator"] = args.estimator
+    return cfg
+
+
+def cmd_sim_run(args):
+    from ddr import simrun
+
+    result, trace = simrun.run(args.scenario, args.awc, args.target, args.seed, _sim_config(args))
+    if args.csv:
+        try:
+            trace.write_csv(args.csv)
+        except OSError as exc:
+            raise DdrError("cannot write %s: %s" % (args.csv, exc.strerror)) from None
+    if args.plot:
+        from ddr import plot
+
+        plot.velocity_comparison([(args.awc, result, trace)], args.plot, args.scenario)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print_table([result], ["scenario", "awc", "overshoot_percent", "settling_s", "iae", "saturated_fraction",
+                               "counts_lost"])
+    return 0
+
+
+def cmd_sim_demo(args):
+    from ddr import plot, simrun
+
+    out = []
+    for name in ("velocity-step", "windup"):
+        runs = []
+        for awc in AWC_CHOICES:
+            result, trace = simrun.run(name, awc, seed=args.seed)
+            runs.append((awc, result, trace))
+            out.append(result)
+        path = "%s/%s.png" % (args.out, name)
+        try:
+            plot.velocity_comparison(runs, path, name + ": no anti-windup, clamping, static AWC")
+        except OSError as exc:
+            raise DdrError("cannot write %s: %s" % (path, exc.strerror)) from None
+        print("wrote " + path, file=sys.stderr)
+    print_table(out, ["scenario", "awc", "overshoot_percent", "settling_s", "iae", "saturated_fraction",
+                      "counts_lost"])
+    none = {r["scenario"]: r["iae"] for r in out if r["awc"] == "none"}
+    for r in out:
+        if r["awc"] == "static":
+            print("%s: static AWC IAE is %.0f %% of no anti-windup" % (r["scenario"], 100 * r["iae"] / none[r["scenario"]]))
+    return 0
+
+
+def cmd_sim_encoders(args):
+    from ddr import encbudget
+
+    irq = {"gc_interval_us": args.gc_interval_ms * 1000.0} if args.gc_interval_ms else None
+    rows = encbudget.table(duration_s=args.duration, irq=irq, hint=not args.no_hint, progress=_progress)
+    best = encbudget.default_mode(rows, args.rated)
+    if args.json:
+        print(json.dumps({"rows": rows, "rated_rad_s": args.rated, "default_mode": best}))
+    else:
+        print_table(rows, ["mode", "speed_rad_s", "counts_lost", "ideal_counts", "irq_dropped", "missed_transitions",
+                           "queue_max"])
+        print("finest mode with no loss up to 1.1 x %g rad/s: %s" % (args.rated, "x%d" % best if best else "none"))
+    return 0
+
+
+def cmd_bench(args):
+    from ddr import bench
+
+    result = bench.run_all(progress=_progress)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for k, v in result.items():
+            print("%-32s %s" % (k, _fmt(v)))
+    return 0
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="ddr", description="Host tools for the two-ESP8266 differential-drive robot.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("sim", help="run the simulated robot").add_subparsers(dest="sim_command", required=True)
+    run = sim.add_parser("run", help="run one scenario on the simulated slave firmware")
+    run.add_argument("scenario", help="velocity-step or windup")
+    run.add_argument("--target", type=float, help="velocity-step target, rad/s (default 45)")
+    run.add_argument("--awc", choices=AWC_CHOICES, default="static", help="anti-windup (default static)")
+    run.add_argument("--decode", type=int, choices=(1, 2, 4), help="encoder decode mode (default: firmware's)")
+    run.add_argument("--estimator", choices=("pll", "ma"), help="speed estimator (default: firmware's)")
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--json", action="store_true", help="print one JSON object")
+    run.add_argument("--csv", metavar="PATH", help="write the trace as telemetry CSV")
+    run.add_argument("--plot", metavar="PNG", help="write a plot")
+    run.set_defaults(func=cmd_sim_run)
+
+    demo = sim.add_parser("demo", help="velocity step and windup, with none/clamp/static side by side")
+    demo.add_argument("--out", default=".", help="folder for the PNG plots")
+    demo.add_argument("--seed", type=int, default=0)
+    demo.set_defaults(func=cmd_sim_demo)
+
+    enc = sim.add_parser("encoders", help="counts lost per decode mode and speed under the IRQ model")
+    enc.add_argument("--duration", type=float, default=2.0, help="seconds per speed (default 2)")
+    enc.add_argument("--rated", type=float, default=50.0, help="rated top wheel speed, rad/s (default 50)")
+    enc.add_argument("--gc-interval-ms", type=float, default=0.0, help="background GC pause every N ms (0: none)")
+    enc.add_argument("--no-hint", action="store_true", help="always read the direction from the channels")
+    enc.add_argument("--json", action="store_true")
+    enc.set_defaults(func=cmd_sim_encoders)
+
+    bench = sub.add_parser("bench", help="performance figures (simulator speed, encoder handler cost)")
+    bench.add_argument("--json", action="store_true")
+    bench.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except DdrError as exc:
+        print("ddr: error: %s" % exc, file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ddr: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,43 @@
+# `ddr sim encoders`: counts lost per decode mode and wheel speed under the IRQ-service model (docs/encoders.md).
+#
+# Both wheels are held at each speed (the right 3 % slower, so the two edge trains drift through every phase)
+# by the velocity loop on a motor fast enough to reach 60 rad/s; counts lost = |ideal - decoded| after the run.
+from sim.slave_sim import SlaveSim
+
+FAST_MOTOR = {"order": 1, "K": 0.08, "tau_s": 0.1, "deadzone_duty": 82.0, "omega_max_rad_s": 75.0}
+SPEEDS = (10, 20, 30, 40, 45, 50, 55, 60)
+
+
+def measure(mode, speed, duration_s=2.0, seed=0, irq=None, hint=True):
+    sim = SlaveSim(config={"decode": mode, "direction_hint": hint}, motors={"l": FAST_MOTOR, "r": FAST_MOTOR},
+                   irq=irq, seed=seed)
+    sim.run(duration_s, lambda t: (speed, 0.97 * speed))
+    lost = sim.counts_lost()
+    return {
+        "mode": mode,
+        "speed_rad_s": speed,
+        "counts_lost": int(sum(lost)),
+        "ideal_counts": int(sum(abs(c) for c in sim.ideal_counts)),
+        "irq_dropped": sim.irq.dropped,
+        "missed_transitions": int(sum(w.decoder.missed for w in sim.loop.wheels)),
+        "queue_max": sim.irq.queue_max,
+    }
+
+
+def table(modes=(4, 2, 1), speeds=SPEEDS, duration_s=2.0, irq=None, hint=True, progress=None):
+    rows = []
+    for mode in modes:
+        for speed in speeds:
+            rows.append(measure(mode, speed, duration_s, irq=irq, hint=hint))
+            if progress:
+                progress(len(rows), len(modes) * len(speeds))
+    return rows
+
+
+def default_mode(rows, rated_rad_s, margin=1.1):
+    """The finest mode that loses no count at every measured speed up to margin * rated."""
+    for mode in (4, 2, 1):
+        mine = [r for r in rows if r["mode"] == mode and r["speed_rad_s"] <= rated_rad_s * margin]
+        if mine and all(r["counts_lost"] == 0 for r in mine):
+            return mode
+    return None
