@@ -130,3 +130,44 @@ class HBridge:
     def signed_duty(self):
         d = self.pwm.duty()
         return d if self.in1.value() else -d
+
+
+class IdealEncoderDriver:
+    """Drives one encoder's two pins through channel states (A<<1 | B) with zero-latency interrupts: each change sets
+    the levels, then calls the handler registered on the pin that changed if its trigger matches the edge. The
+    firmware tests use it for exact edge sequences; the simulator's IRQ model is the realistic counterpart."""
+
+    def __init__(self, port, pin_a, pin_b, state=0):
+        self.port = port
+        self.pins = (pin_a, pin_b)
+        self.state = state
+        self._write(state)
+
+    def _write(self, s):
+        self.pins[0].value((s >> 1) & 1)
+        self.pins[1].value(s & 1)
+
+    def goto(self, s):
+        """Move to state s; both channels may change (an impossible transition), A's edge is served first."""
+        old = self.state
+        self._write(s)
+        self.state = s
+        for ch in (0, 1):
+            shift = 1 - ch
+            was = (old >> shift) & 1
+            now = (s >> shift) & 1
+            if was == now:
+                continue
+            pin = self.pins[ch]
+            edge = pin.IRQ_RISING if now else pin.IRQ_FALLING
+            if pin.handler is not None and pin.trigger & edge:
+                pin.handler(pin)
+
+    def steps(self, n):
+        """n quarter-cycles forward (n > 0) or backward (n < 0)."""
+        order = (0, 2, 3, 1)
+        i = order.index(self.state)
+        d = 1 if n > 0 else -1
+        for _ in range(n if n > 0 else -n):
+            i = (i + d) % 4
+            self.goto(order[i])

@@ -23,9 +23,10 @@ PWM_FREQ = 1000  # Hz; one frequency is shared by every channel, 1 kHz is the po
 
 
 def hardware():
-    # Enables first and at duty 0, so a motor cannot twitch while the rest comes up.
-    pwm_l = machine.PWM(machine.Pin(PWM_L, machine.Pin.OUT, value=0), freq=PWM_FREQ, duty=0)
-    pwm_r = machine.PWM(machine.Pin(PWM_R, machine.Pin.OUT, value=0), freq=PWM_FREQ, duty=0)
+    # Enables first and at duty 0, so a motor cannot twitch while the rest comes up. (The stubs lack the esp8266
+    # port's `duty=` keyword, which machine_pwm.c accepts: a false positive, hence the ignores.)
+    pwm_l = machine.PWM(machine.Pin(PWM_L, machine.Pin.OUT, value=0), freq=PWM_FREQ, duty=0)  # type: ignore[call-arg]
+    pwm_r = machine.PWM(machine.Pin(PWM_R, machine.Pin.OUT, value=0), freq=PWM_FREQ, duty=0)  # type: ignore[call-arg]
     pin = machine.Pin
     return {
         "clock": time,
