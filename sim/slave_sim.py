@@ -174,6 +174,12 @@ class SlaveSim:
             raise RuntimeError("the firmware's loop did not tick when due")
         return self.t_us
 
+    def hold_duties(self, left, right):
+        """Open loop: the PI stays out and the motors keep these duties (the decoder and estimator still run)."""
+        for wheel, duty in zip(self.loop.wheels, (left, right)):
+            wheel.enabled = False
+            wheel.motor.set_duty(duty)
+
     def set_setpoints(self, left, right):
         self.loop.set_setpoints(left, right)
 

@@ -10,8 +10,8 @@ DEFAULT_GAINS = {"kp": 51.9, "ki": 865.0, "awc_gain": 30.0}
 DEFAULTS = {
     "decode": 1,  # 4, 2 or 1 (docs/encoders.md: x1 is the finest mode that loses nothing at top speed)
     "direction_hint": True,
-    "hint_on_rad_s": 12.0,
-    "hint_off_rad_s": 8.0,
+    "hint_on_rad_s": 6.0,
+    "hint_off_rad_s": 4.0,
     "estimator": "ma",  # "ma" (the dissertation's moving average) or "pll" (tracking loop); docs/estimators.md
     "ma_window": 2,
     "pll_bandwidth": 30.0,  # rad/s; must stay below loop_hz / 2

@@ -7,7 +7,7 @@ TWO_PI = 2.0 * math.pi
 class Wheel:
     """One wheel's loop. `sign` maps encoder counts to forward-positive wheel angle (+1 or -1)."""
 
-    def __init__(self, decoder, estimator, pi, motor, sign=1, hint_on=12.0, hint_off=8.0, use_hint=True):
+    def __init__(self, decoder, estimator, pi, motor, sign=1, hint_on=6.0, hint_off=4.0, use_hint=True):
         self.decoder = decoder
         self.estimator = estimator
         self.pi = pi
@@ -21,6 +21,7 @@ class Wheel:
         self.enabled = True
         self._rad_per_count = TWO_PI / decoder.counts_per_rev
         self._last = decoder.count
+        self._fast_prev = 0.0
 
     def count(self):
         return self.sign * self.decoder.count
@@ -30,18 +31,27 @@ class Wheel:
         delta = raw - self._last
         self._last = raw
         if self.use_hint and dt_us > 0:
-            fast = delta * self._rad_per_count * 1e6 / dt_us  # rad/s over the last tick, encoder sign
-            if fast > self.hint_on:
-                self.decoder.hint = 1
-            elif fast < -self.hint_on:
-                self.decoder.hint = -1
-            elif -self.hint_off < fast < self.hint_off:
-                self.decoder.hint = 0
+            self._update_hint(delta * self._rad_per_count * 1e6 / dt_us)
         self.speed = self.estimator.update(self.sign * raw, dt_us)
         if not self.enabled:
             return
         duty = self.pi.update(self.setpoint, self.speed, dt_us * 1e-6)
         self.motor.set_duty(duty)
+
+    def _update_hint(self, fast):
+        """fast: rad/s over the last tick, encoder sign. The hint goes on only where the channels were still read
+        reliably, and off a tick before the wheel can reach zero (a linear extrapolation over two ticks), so a
+        reversal is always decoded from the channels; docs/encoders.md has the rule for the thresholds."""
+        pred = 2.0 * fast - self._fast_prev
+        self._fast_prev = fast
+        hint = self.decoder.hint
+        if hint == 0:
+            if fast > self.hint_on and pred > self.hint_on:
+                self.decoder.hint = 1
+            elif fast < -self.hint_on and pred < -self.hint_on:
+                self.decoder.hint = -1
+        elif hint * fast < self.hint_off or hint * pred < self.hint_off:
+            self.decoder.hint = 0
 
     def stop(self):
         self.setpoint = 0.0

@@ -1,7 +1,9 @@
 # `ddr sim encoders`: counts lost per decode mode and wheel speed under the IRQ-service model (docs/encoders.md).
 #
-# Both wheels are held at each speed (the right 3 % slower, so the two edge trains drift through every phase)
-# by the velocity loop on a motor fast enough to reach 60 rad/s; counts lost = |ideal - decoded| after the run.
+# Both wheels run open loop at the duty that gives each speed (the right 3 % slower, so the two edge trains drift
+# through every phase) on a motor fast enough for 60 rad/s, from rest: the run includes the acceleration through
+# every lower speed. The firmware decodes as it would on the board (the direction hint follows its counts);
+# counts lost = |ideal - decoded| at the end, callbacks still queued left out.
 from sim.slave_sim import SlaveSim
 
 FAST_MOTOR = {"order": 1, "K": 0.08, "tau_s": 0.1, "deadzone_duty": 82.0, "omega_max_rad_s": 75.0}
@@ -11,7 +13,9 @@ SPEEDS = (10, 20, 30, 40, 45, 50, 55, 60)
 def measure(mode, speed, duration_s=2.0, seed=0, irq=None, hint=True):
     sim = SlaveSim(config={"decode": mode, "direction_hint": hint}, motors={"l": FAST_MOTOR, "r": FAST_MOTOR},
                    irq=irq, seed=seed)
-    sim.run(duration_s, lambda t: (speed, 0.97 * speed))
+    m = FAST_MOTOR
+    sim.hold_duties(speed / m["K"] + m["deadzone_duty"], 0.97 * speed / m["K"] + m["deadzone_duty"])
+    sim.run(duration_s, lambda t: (0.0, 0.0))
     lost = sim.counts_lost()
     return {
         "mode": mode,

@@ -1,0 +1,76 @@
+# The firmware on the real MicroPython toolchain: the unix-port test run, allocation-free handlers, the xtensa
+# build, the ESP8266 heap budget and the type check against the ESP8266 stubs. A missing tool fails, never skips.
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FIRMWARE = ROOT / "firmware"
+HEAPSIZE = 60000  # docs/memory.md: about 30 KB free on the ESP8266, objects about twice as big on the 64-bit port
+STUBS = ROOT / ".venv" / "stubs"
+
+
+def tool(name):
+    here = Path(sys.executable).parent / name
+    path = str(here) if here.exists() else shutil.which(name)
+    if path is None:
+        pytest.fail("%s is not installed: run `make` (it installs the pinned toolchain into .venv)" % name)
+    return path
+
+
+def run(cmd, env=None, cwd=ROOT):
+    full = dict(os.environ)
+    full.update(env or {})
+    p = subprocess.run(cmd, cwd=cwd, env=full, capture_output=True, text=True, timeout=300)
+    return p.returncode, p.stdout + p.stderr
+
+
+def test_firmware_tests_pass_under_the_unix_port():
+    code, out = run([tool("micropython"), "tests/upy_runner.py"])
+    assert code == 0, out
+    assert " 0 failed" in out and "MicroPython" in out
+
+
+def test_encoder_handlers_do_not_allocate():
+    code, out = run([tool("micropython"), "tests/upy/handler_alloc.py"], {"MICROPYPATH": "firmware:."})
+    assert code == 0, out
+    assert "handler_alloc: ok" in out
+
+
+def _compile(src, dst, arch=True):
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [tool("mpy-cross")] + (["-march=xtensa"] if arch else []) + ["-o", str(dst), str(src)]
+    return run(cmd)
+
+
+def test_every_firmware_file_compiles_for_the_esp8266(tmp_path):
+    files = sorted(FIRMWARE.rglob("*.py"))
+    assert len(files) >= 10
+    for f in files:
+        code, out = _compile(f, tmp_path / f.relative_to(FIRMWARE).with_suffix(".mpy"))
+        assert code == 0, "%s: %s" % (f, out)
+
+
+def test_slave_runs_inside_the_esp8266_heap_budget(tmp_path):
+    # the xtensa .mpy files, as they would ship, plus the simulator's fakes in place of machine
+    for f in sorted((FIRMWARE / "slave").glob("*.py")):
+        code, out = _compile(f, tmp_path / "slave" / (f.stem + ".mpy"))
+        assert code == 0, out
+    for f in (ROOT / "sim" / "__init__.py", ROOT / "sim" / "hal.py"):
+        code, out = _compile(f, tmp_path / "sim" / (f.stem + ".mpy"), arch=False)
+        assert code == 0, out
+    code, out = run([tool("micropython"), "-X", "heapsize=%d" % HEAPSIZE, str(ROOT / "tests/upy/heap_slave.py")],
+                    {"MICROPYPATH": str(tmp_path)})
+    assert code == 0, out
+    assert "heap_slave: ok" in out
+
+
+def test_firmware_type_checks_against_the_esp8266_stubs():
+    if not (STUBS / "machine.pyi").exists():
+        pytest.fail("ESP8266 stubs missing in %s: run `make`" % STUBS)
+    code, out = run([sys.executable, "-m", "mypy", "--config-file", "mypy.ini", "slave", "common"], cwd=FIRMWARE)
+    assert code == 0, out
