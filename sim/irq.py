@@ -4,7 +4,10 @@
 # An edge's C ISR queues (handler, pin) at once; the callback leaves the queue when it starts, which is when the
 # CPU is free (the previous callback done, no GC running). It reads the pins `read_delay_us` after it starts
 # (what the measured ~140 us pin-in to pin-out latency mostly is) and holds the CPU for `service_us`.
+from bisect import bisect_left
 from collections import deque
+
+import numpy as np
 
 DEFAULT_IRQ = {
     "queue_depth": 4,  # MICROPY_SCHEDULER_DEPTH, not overridden by the esp8266 port
@@ -29,9 +32,13 @@ class IrqService:
         self.read_delay = p["read_delay_us"]
         self.gc_pause = p["gc_pause_us"]
         self.gc_interval = p["gc_interval_us"]
+        if self.depth < 1 or self.service <= 0 or self.read_delay < 0 or self.read_delay > self.service:
+            raise ValueError("IRQ model needs queue_depth >= 1 and 0 <= read_delay_us <= service_us")
         self._next_gc = p["gc_phase_us"] if self.gc_interval > 0 else float("inf")
-        self._waiting = deque()  # start times of accepted callbacks that have not started
-        self._runs = deque()  # (read_time, source) of accepted callbacks whose handler has not been called
+        self._waiting = deque()  # start times of accepted callbacks that had not started at the last edge
+        self._reads = []  # read time of each accepted callback whose handler has not run, in order
+        self._srcs = []
+        self._head = 0
         self.busy_until = 0.0  # end of the last accepted callback
         self._popped_end = 0.0
         self.offered = 0
@@ -50,9 +57,46 @@ class IrqService:
         return start
 
     def offer(self, times, sources):
-        """Edges that raise an IRQ, in time order (us); each is queued or dropped."""
+        """Edges that raise an IRQ (numpy arrays, time order, us); each is queued or dropped."""
+        n = times.size
+        if n == 0:
+            return
+        self.offered += n
+        if not self._offer_fast(times, sources):
+            self._offer_each(times.tolist(), sources.tolist())
+
+    def _offer_fast(self, times, sources):
+        """Vectorised when nothing is dropped and no GC pause intervenes (the usual case); False otherwise.
+        Start times follow s_k = max(t_k, s_(k-1) + S) = k*S + max(busy, cummax(t_j - j*S))."""
+        n = times.size
+        service = self.service
+        if self._next_gc <= max(self.busy_until, float(times[-1])) + (n + self.depth) * service:
+            return False
+        k = np.arange(n)
+        starts = k * service + np.maximum(self.busy_until, np.maximum.accumulate(times - k * service))
+        ss = np.searchsorted(starts, times, side="right")
+        occ = k - ss + (starts <= times)
+        if self._waiting:
+            old = np.array(self._waiting)
+            occ = occ + (old.size - np.searchsorted(old, times, side="right"))
+        top = int(occ.max())
+        if top >= self.depth:
+            return False
+        if top + 1 > self.queue_max:
+            self.queue_max = top + 1
+        last = float(times[-1])
+        while self._waiting and self._waiting[0] <= last:
+            self._waiting.popleft()
+        self._waiting.extend(starts[starts > last].tolist())
+        self._reads.extend((starts + self.read_delay).tolist())
+        self._srcs.extend(sources.tolist())
+        self.busy_until = float(starts[-1]) + service
+        return True
+
+    def _offer_each(self, times, sources):
         waiting = self._waiting
-        runs = self._runs
+        reads = self._reads
+        srcs = self._srcs
         depth = self.depth
         busy = self.busy_until
         service = self.service
@@ -75,33 +119,39 @@ class IrqService:
                 gc_at = self._next_gc
             waiting.append(start)
             busy = start + service
-            runs.append((start + delay, src))
-        self.offered += len(times)
+            reads.append(start + delay)
+            srcs.append(src)
         self.dropped += dropped
         self.busy_until = busy
         self.queue_max = qmax
 
     def pop_due(self, t_end):
-        """Callbacks whose pin read falls before t_end, in order: a list of (read_time, source)."""
-        runs = self._runs
-        out = []
-        while runs and runs[0][0] < t_end:
-            out.append(runs.popleft())
-        if out:
-            self._popped_end = out[-1][0] - self.read_delay + self.service
-        return out
+        """Callbacks whose pin read falls before t_end, in order: (read_times, sources) lists."""
+        h = self._head
+        j = bisect_left(self._reads, t_end, h)
+        reads = self._reads[h:j]
+        srcs = self._srcs[h:j]
+        if j > h:
+            self._popped_end = reads[-1] - self.read_delay + self.service
+        if j > 4096:
+            del self._reads[:j]
+            del self._srcs[:j]
+            j = 0
+        self._head = j
+        return reads, srcs
 
     def pending(self):
         """Accepted callbacks whose handler has not run yet: (read_time, source) in order."""
-        return tuple(self._runs)
+        return tuple(zip(self._reads[self._head:], self._srcs[self._head:]))
 
     def cpu_free_at(self, t):
         """When the main program gets the CPU at or after t: after the callback running at t, or a GC pause."""
         free = t
         if self._popped_end > free:
             free = self._popped_end
-        for read, _ in self._runs:
-            start = read - self.read_delay
+        reads = self._reads
+        for i in range(self._head, len(reads)):
+            start = reads[i] - self.read_delay
             if start > t:
                 break
             if start + self.service > free:

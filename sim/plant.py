@@ -81,8 +81,19 @@ class MotorPlant:
         if self.noise:
             self.state[0] += self.noise * self.rng.standard_normal()
         x_ss = np.array([self.K * u_in, 0.0])
-        xs = self._linear(self.state, x_ss, t)
-        omega = np.clip(xs[:, 0], -self.omega_max, self.omega_max)
+        wmax = self.omega_max
+        if self.order == 1:
+            # x(t) = x_ss + (x0 - x_ss) e^(-t/tau); unclipped, the angle is its exact integral
+            d0 = self.state[0] - x_ss[0]
+            decay = np.exp(t * (-1.0 / self.tau))
+            x = x_ss[0] + d0 * decay
+            if -wmax <= x.min() and x.max() <= wmax:
+                theta = self.theta + x_ss[0] * t + (d0 * self.tau) * (1.0 - decay)
+                self._seg = (self.state.copy(), x_ss, t, x, theta)
+                return x, theta
+            omega = np.clip(x, -wmax, wmax)
+        else:
+            omega = np.clip(self._linear(self.state, x_ss, t)[:, 0], -wmax, wmax)
         theta = np.empty(t.size)
         theta[0] = self.theta
         np.cumsum((omega[1:] + omega[:-1]) * (0.5 * np.diff(t)), out=theta[1:])
@@ -93,7 +104,10 @@ class MotorPlant:
     def commit(self, t_end):
         """End the sampled segment at offset t_end (s), which lies within it."""
         x0, x_ss, t, omega, theta = self._seg
-        self.state = self._linear(x0, x_ss, np.array([t_end]))[0]
+        if self.order == 1:
+            self.state = np.array([x_ss[0] + (x0[0] - x_ss[0]) * math.exp(-t_end / self.tau), 0.0])
+        else:
+            self.state = self._linear(x0, x_ss, np.array([t_end]))[0]
         # the angle as the encoder saw it: linear between samples, so edges and levels stay consistent
         self.theta = float(np.interp(t_end, t, theta))
         self._seg = None

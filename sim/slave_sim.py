@@ -19,6 +19,7 @@ ENC_BITS = ((4, 5), (12, 14))  # (A, B) per wheel
 PWM_BITS = (13, 15)
 DIR_BITS = (0, 2)
 SUBSTEPS = 8  # plant samples per control period for the angle and edge times
+_FRACTIONS = np.linspace(0.0, 1.0, SUBSTEPS + 1)
 START_TICKS = (1 << 30) - 3_000_000  # ticks_us starts 3 s before its wrap, so every run crosses it
 
 
@@ -77,76 +78,77 @@ class SlaveSim:
 
     def _segment(self, t0, target):
         """Drive both plants from t0 under the present duties until the CPU is free at or after `target`; offers
-        the IRQ edges on the way. Returns (t_end, samples) with samples per wheel as (t_us, theta) up to t_end."""
+        the IRQ edges on the way. Returns (t_end, free, samples), samples per wheel as (t_us, theta) to t_end."""
         irq = self.irq
         horizon = target + irq.service + 1.0
         t = np.empty(SUBSTEPS + 2)
-        t[: SUBSTEPS + 1] = np.linspace(t0, target, SUBSTEPS + 1)
+        t[:-1] = t0 + (target - t0) * _FRACTIONS
         t[-1] = horizon
         rel = (t - t0) * 1e-6
         u = [input_block(b.signed_duty(), p.deadzone) for b, p in zip(self.bridges, self.plants)]
         if self.load is not None:
             ld = self.load(t0 * 1e-6)
             u = [u[0] - ld[0], u[1] - ld[1]]
-        thetas, edges = [], []
+        thetas, times, sources = [], [], []
         for w in range(2):
             p = self.plants[w]
             _, theta = p.sample(u[w] + p.coupling * u[1 - w], rel)
             thetas.append(theta)
             enc = self.encoders[w]
             level = enc.level
-            times, bounds, back = enc.irq_edges(t, theta)
+            tw, bounds, back = enc.irq_edges(t, theta)
             enc.level = level  # committed below, once the segment's end is known
-            edges.append((times, w * 2 + 1 - (bounds & 1) + 4 * back))
-        self._offer(edges, t0 - 1.0, target)
-        free = irq.cpu_free_at(target)
-        t_end = min(free, horizon)
-        self._offer(edges, target, t_end)
+            if tw.size:
+                times.append(tw)
+                sources.append(w * 2 + 1 - (bounds & 1) + 4 * back)
+        if times:
+            tt = np.concatenate(times) if len(times) > 1 else times[0]
+            sr = np.concatenate(sources) if len(sources) > 1 else sources[0]
+            if len(times) > 1:
+                order = np.argsort(tt, kind="stable")
+                tt, sr = tt[order], sr[order]
+            k = int(np.searchsorted(tt, target, side="right"))
+            self._offer(tt[:k], sr[:k])
+            free = irq.cpu_free_at(target)
+            t_end = min(free, horizon)
+            self._offer(tt[k:int(np.searchsorted(tt, t_end, side="right"))], sr[k:])
+        else:
+            free = irq.cpu_free_at(target)
+            t_end = min(free, horizon)
         samples = []
         for w in range(2):
             theta_end = self.plants[w].commit((t_end - t0) * 1e-6)
             enc = self.encoders[w]
-            keep = t < t_end
-            ts = np.append(t[keep], t_end)
-            th = np.append(thetas[w][keep], theta_end)
             enc.level = int(math.floor(theta_end / enc.step))
-            samples.append((ts, th))
+            # the horizon sample lies on the same line through (t_end, theta_end), so reads before t_end can use
+            # the samples as they are
+            samples.append((t, thetas[w], t_end, theta_end))
         return t_end, free, samples
 
-    def _offer(self, edges, after, upto):
-        ts, ss = [], []
-        for times, src in edges:
-            if times.size:
-                m = (times > after) & (times <= upto)
-                if m.any():
-                    ts.append(times[m])
-                    ss.append(src[m])
-        if not ts:
+    def _offer(self, tt, sr):
+        """IRQ edges (time order) to the scheduler model; the ideal count takes every one, dropped or not."""
+        n = tt.size
+        if n == 0:
             return
-        tt = np.concatenate(ts)
-        sr = np.concatenate(ss)
+        sr = sr[:n]
+        per = np.bincount(sr, minlength=8)  # source = 4 * backward + 2 * wheel + channel
         for w in range(2):
-            mine = (sr >> 1) & 1 == w
-            back = int((mine & (sr >= 4)).sum())
-            self.ideal_counts[w] += int(mine.sum()) - 2 * back
-        if len(ts) > 1:
-            order = np.argsort(tt, kind="stable")
-            tt = tt[order]
-            sr = sr[order]
-        self.irq.offer(tt.tolist(), sr.tolist())
+            j = 2 * w
+            self.ideal_counts[w] += int(per[j] + per[j + 1] - per[j + 4] - per[j + 5])
+        self.irq.offer(tt, sr)
 
     def _callbacks(self, samples, t_end):
         """Run the firmware's handlers for every callback that reads its pins before t_end."""
-        due = self.irq.pop_due(t_end)
-        if not due:
+        reads, srcs = self.irq.pop_due(t_end)
+        if not reads:
             return
-        reads = np.array([r for r, _ in due])
-        st = [self.encoders[w].state_at(samples[w][0], samples[w][1], reads) for w in range(2)]
+        when = np.array(reads)
+        st = [self.encoders[w].state_at(samples[w][0], samples[w][1], when) for w in range(2)]
         bits = (self._tables[0][st[0]] | self._tables[1][st[1]]).tolist()
         regs = self.port.regs
         base = regs[0] & ~self._enc_mask
         handlers = self._handlers
-        for (_, src), b in zip(due, bits):
+        for src, b in zip(srcs, bits):
             handler, pin = handlers[src]
             regs[0] = base | b
             handler(pin)
@@ -164,9 +166,18 @@ class SlaveSim:
             if free <= t_end:
                 break
             t0, target = t_end, free  # a GC pause holds the CPU beyond this segment
-        if len(parts) > 1:
-            samples = [(np.concatenate([p[w][0] for p in parts]), np.concatenate([p[w][1] for p in parts]))
-                       for w in range(2)]
+        if len(parts) == 1:
+            samples = [(p[0], p[1]) for p in parts[0]]
+        else:  # trim each part at its end so that the pieces join in time order
+            samples = []
+            for w in range(2):
+                ts, th = [], []
+                for part in parts:
+                    t, theta, t_end_p, theta_end = part[w]
+                    keep = t < t_end_p
+                    ts += [t[keep], [t_end_p]]
+                    th += [theta[keep], [theta_end]]
+                samples.append((np.concatenate(ts), np.concatenate(th)))
         self._callbacks(samples, t_end)
         self.clock.advance_to(math.ceil(t_end))
         self.t_us = t_end

@@ -47,11 +47,11 @@ class Wheel:
         hint = self.decoder.hint
         if hint == 0:
             if fast > self.hint_on and pred > self.hint_on:
-                self.decoder.hint = 1
+                self.decoder.set_hint(1)
             elif fast < -self.hint_on and pred < -self.hint_on:
-                self.decoder.hint = -1
+                self.decoder.set_hint(-1)
         elif hint * fast < self.hint_off or hint * pred < self.hint_off:
-            self.decoder.hint = 0
+            self.decoder.set_hint(0)
 
     def stop(self):
         self.setpoint = 0.0

@@ -32,14 +32,17 @@ class QuadratureDecoder:
         self.counts_per_rev = 390 * mode
         self.count = 0
         self.missed = 0  # impossible transitions: an edge was lost or read too late
-        self.hint = 0  # +1/-1: direction of travel set by the control tick when fast; 0: decide from the channels
+        self.hint = 0  # +1/-1: direction of travel, set by the control tick when fast; 0: decide from the channels
         self._port = port
         self._addr = addr
         self._bit_a = bit_a
         self._bit_b = bit_b
-        v = port[addr]
-        self._a = (v >> bit_a) & 1
-        self._state = (self._a << 1) | ((v >> bit_b) & 1)
+        self._mask_a = 1 << bit_a
+        self._mask_b = 1 << bit_b
+        self._mask_ab = self._mask_a | self._mask_b
+        self._a = 0
+        self._state = 0
+        self.resync()
         both = pin_a.IRQ_RISING | pin_a.IRQ_FALLING
         if mode == X4:
             handler = self._edge_x4
@@ -50,42 +53,61 @@ class QuadratureDecoder:
             handler = self._edge_x1
         pin_a.irq(handler=handler, trigger=pin_a.IRQ_RISING if mode == X1 else both, hard=hard)
 
-    def _edge_x4(self, pin):
+    def resync(self):
+        """Take the channel state from the pins (at start, and when the hint is released)."""
         v = self._port[self._addr]
-        s = (((v >> self._bit_a) & 1) << 1) | ((v >> self._bit_b) & 1)
+        self._a = (v >> self._bit_a) & 1
+        self._state = (self._a << 1) | ((v >> self._bit_b) & 1)
+
+    def set_hint(self, hint):
+        """Called by the control tick, never by a handler."""
+        if hint == 0 and self.hint != 0:
+            self.hint = 0
+            self.resync()
+        else:
+            self.hint = hint
+
+    # The handlers: with a hint, one step in its direction and nothing read; without, both channels in one read.
+
+    def _edge_x4(self, pin):
         d = self.hint
         if d:
             self.count += d
-        else:
-            d = _STEP[(self._state << 2) | s]
-            if d == _IMPOSSIBLE:
-                self.missed += 1
-            else:
-                self.count += d - 1
+            return
+        v = self._port[self._addr]
+        s = (2 if v & self._mask_a else 0) | (1 if v & self._mask_b else 0)
+        d = _STEP[(self._state << 2) | s]
         self._state = s
+        if d == _IMPOSSIBLE:
+            self.missed += 1
+        else:
+            self.count += d - 1
 
     def _edge_x2(self, pin):
-        v = self._port[self._addr]
-        a = (v >> self._bit_a) & 1
         d = self.hint
         if d:
             self.count += d
-        elif a == self._a:  # A did not change since the last callback: an edge was lost or read late
+            return
+        v = self._port[self._addr]
+        a = 1 if v & self._mask_a else 0
+        if a == self._a:  # A did not change since the last callback: an edge was lost or read late
             self.missed += 1
-        elif a ^ ((v >> self._bit_b) & 1):
+            return
+        self._a = a
+        if a == (0 if v & self._mask_b else 1):
             self.count += 1
         else:
             self.count -= 1
-        self._a = a
 
     def _edge_x1(self, pin):
-        v = self._port[self._addr]
         d = self.hint
         if d:
             self.count += d
-        elif not (v >> self._bit_a) & 1:  # A already low again: read too late to tell the direction
-            self.missed += 1
-        elif (v >> self._bit_b) & 1:
-            self.count -= 1
-        else:
+            return
+        v = self._port[self._addr] & self._mask_ab
+        if v == self._mask_a:  # A high, B low: A rose turning forward
             self.count += 1
+        elif v == self._mask_ab:  # both high: A rose turning backward
+            self.count -= 1
+        else:  # A already low again: read too late to tell the direction
+            self.missed += 1
