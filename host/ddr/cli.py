@@ -19,6 +19,20 @@ def _fmt(v):
     return str(v)
 
 
+def to_json(obj):
+    """JSON text; an infinite value (a run that never settles) becomes null, which JSON can carry."""
+    def clean(v):
+        if isinstance(v, float) and v in (float("inf"), float("-inf")):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [clean(x) for x in v]
+        return v
+
+    return json.dumps(clean(obj))
+
+
 def print_table(rows, columns):
     cells = [[_fmt(r[c]) for c in columns] for r in rows]
     widths = [max(len(c), *(len(row[i]) for row in cells)) for i, c in enumerate(columns)]
@@ -28,11 +42,22 @@ def print_table(rows, columns):
 
 
 def _sim_config(args):
+    """Firmware configuration overrides from the command line (the rest stays at the firmware's defaults)."""
+    from slave import config
+
     cfg = {}
-    if args.decode is not None:
-        cfg["decode"] = args.decode
-    if args.estimator is not None:
-        cfg["estimator"] = args.estimator
+    for key in ("decode", "estimator", "ma_window", "pll_bandwidth", "loop_hz"):
+        if getattr(args, key) is not None:
+            cfg[key] = getattr(args, key)
+    if args.no_hint:
+        cfg["direction_hint"] = False
+    gains = dict(config.DEFAULT_GAINS)
+    for key in ("kp", "ki", "awc_gain"):
+        if getattr(args, key) is not None:
+            gains[key] = getattr(args, key)
+    if gains != config.DEFAULT_GAINS:
+        cfg["gains_l"] = gains
+        cfg["gains_r"] = dict(gains)
     return cfg
 
 
@@ -50,7 +75,7 @@ def cmd_sim_run(args):
 
         plot.velocity_comparison([(args.awc, result, trace)], args.plot, args.scenario)
     if args.json:
-        print(json.dumps(result))
+        print(to_json(result))
     else:
         print_table([result], ["scenario", "awc", "overshoot_percent", "settling_s", "iae", "saturated_fraction",
                                "counts_lost"])
@@ -89,7 +114,7 @@ def cmd_sim_encoders(args):
     rows = encbudget.table(duration_s=args.duration, irq=irq, hint=not args.no_hint, progress=_progress)
     best = encbudget.default_mode(rows, args.rated)
     if args.json:
-        print(json.dumps({"rows": rows, "rated_rad_s": args.rated, "default_mode": best}))
+        print(to_json({"rows": rows, "rated_rad_s": args.rated, "default_mode": best}))
     else:
         print_table(rows, ["mode", "speed_rad_s", "counts_lost", "ideal_counts", "irq_dropped", "missed_transitions",
                            "queue_max"])
@@ -102,7 +127,7 @@ def cmd_bench(args):
 
     result = bench.run_all(progress=_progress)
     if args.json:
-        print(json.dumps(result))
+        print(to_json(result))
     else:
         for k, v in result.items():
             print("%-32s %s" % (k, _fmt(v)))
@@ -120,6 +145,13 @@ def build_parser():
     run.add_argument("--awc", choices=AWC_CHOICES, default="static", help="anti-windup (default static)")
     run.add_argument("--decode", type=int, choices=(1, 2, 4), help="encoder decode mode (default: firmware's)")
     run.add_argument("--estimator", choices=("pll", "ma"), help="speed estimator (default: firmware's)")
+    run.add_argument("--ma-window", type=int, help="moving-average window, ticks")
+    run.add_argument("--pll-bandwidth", type=float, help="tracking-loop bandwidth, rad/s")
+    run.add_argument("--loop-hz", type=int, help="velocity-loop rate, 100 to 200 Hz")
+    run.add_argument("--kp", type=float, help="PI proportional gain, duty per rad/s (both wheels)")
+    run.add_argument("--ki", type=float, help="PI integral gain, duty per rad (both wheels)")
+    run.add_argument("--awc-gain", type=float, help="static AWC gain, 1/s (both wheels)")
+    run.add_argument("--no-hint", action="store_true", help="always read the direction from the channels")
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--csv", metavar="PATH", help="write the trace as telemetry CSV")

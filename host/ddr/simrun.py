@@ -4,6 +4,7 @@ from ddr.errors import DdrError
 from sim import scenarios
 from sim.plant import DEFAULT_MOTOR
 from sim.slave_sim import SlaveSim
+from slave import config as slave_config
 
 
 def make_scenario(name, target=None, omega_max=None):
@@ -25,7 +26,8 @@ def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=N
     try:
         sim = SlaveSim(config=cfg, motors=motors, irq=irq, seed=seed)
     except ValueError as exc:
-        raise DdrError("bad simulation setting: %s" % exc) from None
+        raise DdrError("bad firmware or model setting: %s" % exc) from None
+    merged = slave_config.merged(cfg)
     trace = sim.run(scenario.duration_s, scenario.setpoints)
     t = trace["t_s"]
     per_wheel = {}
@@ -49,7 +51,7 @@ def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=N
         "missed_transitions": int(sum(w.decoder.missed for w in loop.wheels)),
         "irq_dropped": sim.irq.dropped,
         "decode_mode": loop.wheels[0].decoder.mode,
-        "estimator": loop.wheels[0].estimator.__class__.__name__,
+        "estimator": merged["estimator"],
         "overruns": loop.overruns,
         "jitter_max_us": loop.jitter_max_us,
         "wheels": per_wheel,

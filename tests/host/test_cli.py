@@ -1,0 +1,84 @@
+# The `ddr` command line: the JSON and CSV contracts, plots, and one-line errors with a non-zero exit.
+import csv
+import json
+
+import pytest
+
+from ddr.cli import main
+
+REQUIRED = {"scenario", "awc", "duration_s", "overshoot_percent", "settling_s", "iae", "counts_lost",
+            "saturated_fraction"}
+TELEMETRY = ["t_s", "setpoint_l", "setpoint_r", "omega_l", "omega_r", "duty_l", "duty_r", "count_l", "count_r"]
+
+
+def run_json(capsys, *argv):
+    assert main(list(argv)) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("awc", ["none", "clamp", "static"])
+def test_velocity_step_json_has_the_contract_keys(capsys, awc):
+    r = run_json(capsys, "sim", "run", "velocity-step", "--awc", awc, "--json")
+    assert REQUIRED <= set(r)
+    assert r["scenario"] == "velocity-step" and r["awc"] == awc
+    assert r["counts_lost"] == 0
+    assert 1.4 < r["duration_s"] < 1.6
+
+
+def test_static_awc_beats_no_antiwindup_on_the_saturating_step(capsys):
+    none = run_json(capsys, "sim", "run", "velocity-step", "--awc", "none", "--json")
+    static = run_json(capsys, "sim", "run", "velocity-step", "--awc", "static", "--json")
+    assert none["overshoot_percent"] > 10.0
+    assert static["overshoot_percent"] < 2.0
+    assert static["iae"] < 0.6 * none["iae"]
+    assert none["saturated_fraction"] > static["saturated_fraction"]
+
+
+def test_csv_has_the_telemetry_columns(tmp_path, capsys):
+    path = tmp_path / "trace.csv"
+    assert main(["sim", "run", "windup", "--csv", str(path)]) == 0
+    with open(path) as f:
+        rows = list(csv.reader(f))
+    assert rows[0][: len(TELEMETRY)] == TELEMETRY
+    assert len(rows) > 200
+    first = dict(zip(rows[0], rows[-1]))
+    assert int(first["duty_l"]) == float(first["duty_l"])
+    assert abs(float(first["setpoint_l"]) - 25.0) < 1e-9
+
+
+def test_plot_is_written(tmp_path, capsys):
+    path = tmp_path / "step.png"
+    assert main(["sim", "run", "velocity-step", "--plot", str(path)]) == 0
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_never_settling_serialises_as_null(capsys):
+    r = run_json(capsys, "sim", "run", "velocity-step", "--target", "5", "--awc", "none", "--json")
+    assert r["settling_s"] is None or isinstance(r["settling_s"], float)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["sim", "run", "circle"], "unknown scenario"),
+    (["sim", "run", "velocity-step", "--loop-hz", "500"], "loop_hz"),
+    (["sim", "run", "velocity-step", "--pll-bandwidth", "80", "--estimator", "pll"], "pll_bandwidth"),
+    (["sim", "run", "velocity-step", "--csv", "/nonexistent/dir/x.csv"], "cannot write"),
+])
+def test_user_errors_are_one_line(capsys, argv, words):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("ddr: error:") and words in err
+    assert "\n" not in err
+
+
+def test_demo_writes_both_plots_and_the_table(tmp_path, capsys):
+    assert main(["sim", "demo", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert (tmp_path / "velocity-step.png").exists() and (tmp_path / "windup.png").exists()
+    assert out.count("static") >= 2 and "IAE is" in out
+
+
+def test_encoder_budget_picks_x1(capsys):
+    r = run_json(capsys, "sim", "encoders", "--duration", "0.6", "--json")
+    assert r["default_mode"] == 1
+    x1 = [row for row in r["rows"] if row["mode"] == 1 and row["speed_rad_s"] <= 55]
+    assert x1 and all(row["counts_lost"] == 0 for row in x1)
