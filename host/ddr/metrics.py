@@ -38,6 +38,11 @@ def iae(t, y, setpoint):
     return float((e * dt).sum())
 
 
+def rms(x):
+    x = np.asarray(x, dtype=float)
+    return float(np.sqrt(np.mean(x * x))) if x.size else 0.0
+
+
 def saturated_fraction(duty, limit=1023):
     duty = np.asarray(duty)
     if duty.size == 0:

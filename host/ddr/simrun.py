@@ -35,6 +35,8 @@ def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=N
         y = trace["omega_true_" + side]
         m = metrics.step_metrics(t, y, trace["setpoint_" + side], scenario.target, scenario.t_step)
         m["saturated_fraction"] = metrics.saturated_fraction(trace["duty_" + side], sim.loop.wheels[0].pi.out_max)
+        late = t >= t[-1] - 0.5
+        m["steady_rms_rad_s"] = metrics.rms(y[late] - trace["setpoint_" + side][late])
         per_wheel[side] = m
     lost = sim.counts_lost()
     loop = sim.loop
@@ -47,6 +49,7 @@ def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=N
         "settling_s": max(w["settling_s"] for w in per_wheel.values()),
         "iae": max(w["iae"] for w in per_wheel.values()),
         "saturated_fraction": max(w["saturated_fraction"] for w in per_wheel.values()),
+        "steady_rms_rad_s": max(w["steady_rms_rad_s"] for w in per_wheel.values()),
         "counts_lost": int(sum(lost)),
         "missed_transitions": int(sum(w.decoder.missed for w in loop.wheels)),
         "irq_dropped": sim.irq.dropped,
