@@ -3,13 +3,12 @@
 # Level n = floor(theta / step) counts quarter-cycles; its channel state (A<<1 | B) follows the Gray sequence
 # 0, 2, 3, 1 (A leads B when turning forward). Crossing boundary b (between levels b-1 and b) changes A when b is
 # odd, B when even; which edge it is depends on b mod 4 and the direction. Edge times are where the angle, linear
-# between the plant's samples, crosses b*step.
+# between the plant's samples, crosses b*step. Plain Python on short lists: a control period holds a few dozen
+# edges, too few for numpy's per-call cost to pay off (docs/simulator.md has the profile).
 import math
 
-import numpy as np
-
 LINES = 390  # per channel
-GRAY = np.array([0, 2, 3, 1], dtype=np.int64)
+GRAY = (0, 2, 3, 1)
 A, B = 0, 1
 RISING, FALLING = 1, 2
 
@@ -29,25 +28,23 @@ def residues(triggers):
     return frozenset(fwd), frozenset(bwd)
 
 
-def _boundaries(lo, hi, res):
+def boundaries(lo, hi, res):
     """Boundaries b with lo < b <= hi whose b mod 4 is in res, ascending."""
     if not res or hi <= lo:
-        return _EMPTY_I
+        return range(0)
     if len(res) == 4:
-        return np.arange(lo + 1, hi + 1, dtype=np.int64)
+        return range(lo + 1, hi + 1)
     rs = sorted(res)
     if len(rs) == 1 or (len(rs) == 2 and rs[1] - rs[0] == 2):
         step = 4 if len(rs) == 1 else 2
-        first = lo + 1 + ((rs[0] - (lo + 1)) % step)
-        return np.arange(first, hi + 1, step, dtype=np.int64)
-    b = np.arange(lo + 1, hi + 1, dtype=np.int64)
-    return b[np.isin(b & 3, rs)]
+        return range(lo + 1 + ((rs[0] - (lo + 1)) % step), hi + 1, step)
+    return [b for b in range(lo + 1, hi + 1) if (b & 3) in res]
 
 
 class Encoder:
     def __init__(self, lines=LINES, theta0=0.0):
         self.step = 2.0 * math.pi / (4 * lines)  # rad per edge
-        self.level = int(math.floor(theta0 / self.step))
+        self.level = math.floor(theta0 / self.step)
         self.fwd = frozenset()
         self.bwd = frozenset()
 
@@ -55,51 +52,47 @@ class Encoder:
         self.fwd, self.bwd = residues(triggers)
 
     def state(self):
-        return int(GRAY[self.level % 4])
+        return GRAY[self.level & 3]
 
-    def state_at(self, t_us, theta, when_us):
-        """Channel states at the instants when_us, from the samples (t_us, theta)."""
-        lv = np.floor(np.interp(when_us, t_us, theta) / self.step).astype(np.int64)
-        return GRAY[lv & 3]
-
-    def irq_edges(self, t_us, theta):
-        """Edges that raise an IRQ between the samples, from where the last call ended: (times_us, boundaries,
-        backward), backward True where the edge was crossed turning backwards."""
-        d = np.diff(theta)
-        if (d >= 0).all() or (d <= 0).all():
-            runs = ((0, theta.size - 1),)
-        else:
-            s = np.sign(d)
-            nz = np.nonzero(s)[0]
-            cut = nz[1:][s[nz[1:]] != s[nz[:-1]]]
-            bounds = [0] + cut.tolist() + [theta.size - 1]
-            runs = tuple(zip(bounds[:-1], bounds[1:]))
-        times, bounds_out, back = [], [], []
+    def states_at(self, t_us, theta, when_us):
+        """Channel states at the increasing instants when_us, from the samples (t_us, theta) that span them."""
+        out = []
         step = self.step
-        level = self.level
-        for i, j in runs:
-            end = int(math.floor(theta[j] / step))
-            if end > level:
-                b = _boundaries(level, end, self.fwd)
-                tt = np.interp(b * step, theta[i:j + 1], t_us[i:j + 1])
-                back.append(np.zeros(b.size, dtype=bool))
-            elif end < level:
-                b = _boundaries(end, level, self.bwd)[::-1]  # crossed downwards, latest-first reversed to time order
-                tt = np.interp(b * step, theta[i:j + 1][::-1], t_us[i:j + 1][::-1])
-                back.append(np.ones(b.size, dtype=bool))
-            else:
+        j = 1
+        last = len(t_us) - 1
+        for r in when_us:
+            while j < last and t_us[j] < r:
+                j += 1
+            t0 = t_us[j - 1]
+            th0 = theta[j - 1]
+            th = th0 + (theta[j] - th0) * (r - t0) / (t_us[j] - t0)
+            out.append(GRAY[math.floor(th / step) & 3])
+        return out
+
+    def irq_edges(self, t_us, theta, level=None):
+        """Edges that raise an IRQ between the samples, from `level` (default: where the last call ended):
+        (times_us, boundaries, backward flags) as lists in time order, and the level at the last sample."""
+        step = self.step
+        level = self.level if level is None else level
+        times, bounds, back = [], [], []
+        fwd, bwd = self.fwd, self.bwd
+        for j in range(1, len(theta)):
+            th1 = theta[j]
+            end = math.floor(th1 / step)
+            if end == level:
                 continue
+            th0 = theta[j - 1]
+            t0 = t_us[j - 1]
+            rate = (t_us[j] - t0) / (th1 - th0)
+            if end > level:
+                for b in boundaries(level, end, fwd):
+                    times.append(t0 + (b * step - th0) * rate)
+                    bounds.append(b)
+                    back.append(False)
+            else:
+                for b in reversed(boundaries(end, level, bwd)):
+                    times.append(t0 + (b * step - th0) * rate)
+                    bounds.append(b)
+                    back.append(True)
             level = end
-            times.append(tt)
-            bounds_out.append(b)
-        self.level = level
-        if not times:
-            return _EMPTY_F, _EMPTY_I, _EMPTY_B
-        if len(times) == 1:
-            return times[0], bounds_out[0], back[0]
-        return np.concatenate(times), np.concatenate(bounds_out), np.concatenate(back)
-
-
-_EMPTY_F = np.empty(0)
-_EMPTY_I = np.empty(0, dtype=np.int64)
-_EMPTY_B = np.empty(0, dtype=bool)
+        return times, bounds, back, level

@@ -19,6 +19,9 @@ DEFAULT_IRQ = {
 }
 
 
+_VECTOR_MIN = 96
+
+
 class IrqService:
     def __init__(self, params=None):
         p = dict(DEFAULT_IRQ)
@@ -57,13 +60,15 @@ class IrqService:
         return start
 
     def offer(self, times, sources):
-        """Edges that raise an IRQ (numpy arrays, time order, us); each is queued or dropped."""
-        n = times.size
+        """Edges that raise an IRQ (sequences in time order, us); each is queued or dropped. Long batches go
+        through numpy, short ones (a control period's worth at x1) through a plain loop, which is faster there."""
+        n = len(times)
         if n == 0:
             return
         self.offered += n
-        if not self._offer_fast(times, sources):
-            self._offer_each(times.tolist(), sources.tolist())
+        if n >= _VECTOR_MIN and self._offer_fast(np.asarray(times, dtype=float), np.asarray(sources)):
+            return
+        self._offer_each(list(times), list(sources))
 
     def _offer_fast(self, times, sources):
         """Vectorised when nothing is dropped and no GC pause intervenes (the usual case); False otherwise.

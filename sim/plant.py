@@ -77,39 +77,45 @@ class MotorPlant:
 
     def sample(self, u_in, t):
         """u_in: linear-block input (dead-zoned duty, minus load, plus coupling) held from offset 0; t: increasing
-        offsets (s), t[0] = 0. Returns (omega, theta) at t: clipped speed (rad/s) and angle (rad). Commits nothing."""
+        offsets (s, a list), t[0] = 0. Returns (omega, theta) lists at t: clipped speed (rad/s) and angle (rad).
+        Commits nothing."""
         if self.noise:
             self.state[0] += self.noise * self.rng.standard_normal()
-        x_ss = np.array([self.K * u_in, 0.0])
+        x_ss = self.K * u_in
         wmax = self.omega_max
+        th0 = self.theta
         if self.order == 1:
             # x(t) = x_ss + (x0 - x_ss) e^(-t/tau); unclipped, the angle is its exact integral
-            d0 = self.state[0] - x_ss[0]
-            decay = np.exp(t * (-1.0 / self.tau))
-            x = x_ss[0] + d0 * decay
-            if -wmax <= x.min() and x.max() <= wmax:
-                theta = self.theta + x_ss[0] * t + (d0 * self.tau) * (1.0 - decay)
-                self._seg = (self.state.copy(), x_ss, t, x, theta)
+            d0 = float(self.state[0]) - x_ss
+            k = -1.0 / self.tau
+            decay = [math.exp(k * ti) for ti in t]
+            x = [x_ss + d0 * e for e in decay]
+            if -wmax <= min(x) and max(x) <= wmax:
+                c = d0 * self.tau
+                theta = [th0 + x_ss * ti + c * (1.0 - e) for ti, e in zip(t, decay)]
+                self._seg = (x_ss, t, theta)
                 return x, theta
-            omega = np.clip(x, -wmax, wmax)
         else:
-            omega = np.clip(self._linear(self.state, x_ss, t)[:, 0], -wmax, wmax)
-        theta = np.empty(t.size)
-        theta[0] = self.theta
-        np.cumsum((omega[1:] + omega[:-1]) * (0.5 * np.diff(t)), out=theta[1:])
-        theta[1:] += self.theta
-        self._seg = (self.state.copy(), x_ss, t, omega, theta)
+            x = self._linear(self.state, np.array([x_ss, 0.0]), np.asarray(t))[:, 0].tolist()
+        omega = [wmax if v > wmax else (-wmax if v < -wmax else v) for v in x]
+        theta = [th0]
+        for j in range(1, len(t)):
+            theta.append(theta[-1] + 0.5 * (omega[j] + omega[j - 1]) * (t[j] - t[j - 1]))
+        self._seg = (x_ss, t, theta)
         return omega, theta
 
     def commit(self, t_end):
-        """End the sampled segment at offset t_end (s), which lies within it."""
-        x0, x_ss, t, omega, theta = self._seg
+        """End the sampled segment at offset t_end (s), which lies within it; returns the angle there."""
+        x_ss, t, theta = self._seg
         if self.order == 1:
-            self.state = np.array([x_ss[0] + (x0[0] - x_ss[0]) * math.exp(-t_end / self.tau), 0.0])
+            self.state = np.array([x_ss + (float(self.state[0]) - x_ss) * math.exp(-t_end / self.tau), 0.0])
         else:
-            self.state = self._linear(x0, x_ss, np.array([t_end]))[0]
+            self.state = self._linear(self.state, np.array([x_ss, 0.0]), np.array([t_end]))[0]
         # the angle as the encoder saw it: linear between samples, so edges and levels stay consistent
-        self.theta = float(np.interp(t_end, t, theta))
+        j = 1
+        while j < len(t) - 1 and t[j] < t_end:
+            j += 1
+        self.theta = theta[j - 1] + (theta[j] - theta[j - 1]) * (t_end - t[j - 1]) / (t[j] - t[j - 1])
         self._seg = None
         return self.theta
 

@@ -4,6 +4,7 @@
 # exact edge times; edges on pins with an IRQ go through the scheduler model; the callbacks run the firmware's own
 # handlers with the pin levels of the moment they read them; then the firmware's loop ticks when the CPU is free.
 import math
+from bisect import bisect_left, bisect_right
 
 import numpy as np
 
@@ -19,12 +20,12 @@ ENC_BITS = ((4, 5), (12, 14))  # (A, B) per wheel
 PWM_BITS = (13, 15)
 DIR_BITS = (0, 2)
 SUBSTEPS = 8  # plant samples per control period for the angle and edge times
-_FRACTIONS = np.linspace(0.0, 1.0, SUBSTEPS + 1)
+_FRACTIONS = [k / SUBSTEPS for k in range(SUBSTEPS + 1)]
 START_TICKS = (1 << 30) - 3_000_000  # ticks_us starts 3 s before its wrap, so every run crosses it
 
 
 def _bits_table(bit_a, bit_b):
-    return np.array([((s >> 1) << bit_a) | ((s & 1) << bit_b) for s in range(4)], dtype=np.int64)
+    return [((s >> 1) << bit_a) | ((s & 1) << bit_b) for s in range(4)]
 
 
 class SlaveSim:
@@ -37,7 +38,7 @@ class SlaveSim:
         bank = PwmBank()
         self.encoders = [Encoder(), Encoder()]
         self._tables = [_bits_table(a, b) for a, b in ENC_BITS]
-        self._enc_mask = int(self._tables[0][3] | self._tables[1][3])
+        self._enc_mask = self._tables[0][3] | self._tables[1][3]
         self._set_enc_levels()
         self.enc_pins = [(SimPin(self.port, a), SimPin(self.port, b)) for a, b in ENC_BITS]
         pwms = [SimPWM(bank, SimPin(self.port, bit, SimPin.OUT, 0)) for bit in PWM_BITS]
@@ -74,44 +75,38 @@ class SlaveSim:
     def _set_enc_levels(self):
         regs = self.port.regs
         s_l, s_r = self.encoders[0].state(), self.encoders[1].state()
-        regs[0] = (regs[0] & ~self._enc_mask) | int(self._tables[0][s_l]) | int(self._tables[1][s_r])
+        regs[0] = (regs[0] & ~self._enc_mask) | self._tables[0][s_l] | self._tables[1][s_r]
 
     def _segment(self, t0, target):
         """Drive both plants from t0 under the present duties until the CPU is free at or after `target`; offers
-        the IRQ edges on the way. Returns (t_end, free, samples), samples per wheel as (t_us, theta) to t_end."""
+        the IRQ edges on the way. Returns (t_end, free, samples), samples per wheel as (t_us, theta, t_end,
+        theta_end): the last sample lies beyond t_end on the same line, so reads before t_end can use them."""
         irq = self.irq
         horizon = target + irq.service + 1.0
-        t = np.empty(SUBSTEPS + 2)
-        t[:-1] = t0 + (target - t0) * _FRACTIONS
-        t[-1] = horizon
-        rel = (t - t0) * 1e-6
+        span = target - t0
+        t = [t0 + span * f for f in _FRACTIONS]
+        t.append(horizon)
+        rel = [(x - t0) * 1e-6 for x in t]
         u = [input_block(b.signed_duty(), p.deadzone) for b, p in zip(self.bridges, self.plants)]
         if self.load is not None:
             ld = self.load(t0 * 1e-6)
             u = [u[0] - ld[0], u[1] - ld[1]]
-        thetas, times, sources = [], [], []
+        thetas = []
+        edges = []  # (time, source) with source = 4 * backward + 2 * wheel + channel
         for w in range(2):
             p = self.plants[w]
             _, theta = p.sample(u[w] + p.coupling * u[1 - w], rel)
             thetas.append(theta)
-            enc = self.encoders[w]
-            level = enc.level
-            tw, bounds, back = enc.irq_edges(t, theta)
-            enc.level = level  # committed below, once the segment's end is known
-            if tw.size:
-                times.append(tw)
-                sources.append(w * 2 + 1 - (bounds & 1) + 4 * back)
-        if times:
-            tt = np.concatenate(times) if len(times) > 1 else times[0]
-            sr = np.concatenate(sources) if len(sources) > 1 else sources[0]
-            if len(times) > 1:
-                order = np.argsort(tt, kind="stable")
-                tt, sr = tt[order], sr[order]
-            k = int(np.searchsorted(tt, target, side="right"))
-            self._offer(tt[:k], sr[:k])
+            times, bounds, back, _ = self.encoders[w].irq_edges(t, theta)
+            base = 2 * w + 1
+            edges.extend(zip(times, [base - (b & 1) + (4 if k else 0) for b, k in zip(bounds, back)]))
+        if edges:
+            edges.sort()
+            k = bisect_right(edges, (target, 8))
+            self._offer(edges[:k])
             free = irq.cpu_free_at(target)
             t_end = min(free, horizon)
-            self._offer(tt[k:int(np.searchsorted(tt, t_end, side="right"))], sr[k:])
+            self._offer(edges[k:bisect_right(edges, (t_end, 8), k)])
         else:
             free = irq.cpu_free_at(target)
             t_end = min(free, horizon)
@@ -119,38 +114,37 @@ class SlaveSim:
         for w in range(2):
             theta_end = self.plants[w].commit((t_end - t0) * 1e-6)
             enc = self.encoders[w]
-            enc.level = int(math.floor(theta_end / enc.step))
-            # the horizon sample lies on the same line through (t_end, theta_end), so reads before t_end can use
-            # the samples as they are
+            enc.level = math.floor(theta_end / enc.step)
             samples.append((t, thetas[w], t_end, theta_end))
         return t_end, free, samples
 
-    def _offer(self, tt, sr):
+    def _offer(self, edges):
         """IRQ edges (time order) to the scheduler model; the ideal count takes every one, dropped or not."""
-        n = tt.size
-        if n == 0:
+        if not edges:
             return
-        sr = sr[:n]
-        per = np.bincount(sr, minlength=8)  # source = 4 * backward + 2 * wheel + channel
-        for w in range(2):
-            j = 2 * w
-            self.ideal_counts[w] += int(per[j] + per[j + 1] - per[j + 4] - per[j + 5])
-        self.irq.offer(tt, sr)
+        ideal = self.ideal_counts
+        times, sources = [], []
+        for t, src in edges:
+            times.append(t)
+            sources.append(src)
+            ideal[(src >> 1) & 1] += -1 if src >= 4 else 1
+        self.irq.offer(times, sources)
 
     def _callbacks(self, samples, t_end):
         """Run the firmware's handlers for every callback that reads its pins before t_end."""
         reads, srcs = self.irq.pop_due(t_end)
         if not reads:
             return
-        when = np.array(reads)
-        st = [self.encoders[w].state_at(samples[w][0], samples[w][1], when) for w in range(2)]
-        bits = (self._tables[0][st[0]] | self._tables[1][st[1]]).tolist()
+        st_l = self.encoders[0].states_at(samples[0][0], samples[0][1], reads)
+        st_r = self.encoders[1].states_at(samples[1][0], samples[1][1], reads)
+        bits_l = self._tables[0]
+        bits_r = self._tables[1]
         regs = self.port.regs
         base = regs[0] & ~self._enc_mask
         handlers = self._handlers
-        for src, b in zip(srcs, bits):
+        for src, sl, sr in zip(srcs, st_l, st_r):
             handler, pin = handlers[src]
-            regs[0] = base | b
+            regs[0] = base | bits_l[sl] | bits_r[sr]
             handler(pin)
         self._set_enc_levels()
 
@@ -174,10 +168,10 @@ class SlaveSim:
                 ts, th = [], []
                 for part in parts:
                     t, theta, t_end_p, theta_end = part[w]
-                    keep = t < t_end_p
-                    ts += [t[keep], [t_end_p]]
-                    th += [theta[keep], [theta_end]]
-                samples.append((np.concatenate(ts), np.concatenate(th)))
+                    n = bisect_left(t, t_end_p)
+                    ts += t[:n] + [t_end_p]
+                    th += theta[:n] + [theta_end]
+                samples.append((ts, th))
         self._callbacks(samples, t_end)
         self.clock.advance_to(math.ceil(t_end))
         self.t_us = t_end

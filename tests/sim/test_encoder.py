@@ -15,7 +15,7 @@ def brute(step, theta_samples, triggers, level):
     """Walk every level change between dense samples; keep the edges whose pin and edge raise an IRQ."""
     out = []
     for th in theta_samples[1:]:
-        target = int(math.floor(th / step))
+        target = math.floor(th / step)
         while level != target:
             new = level + (1 if target > level else -1)
             old_s, new_s = int(GRAY[level % 4]), int(GRAY[new % 4])
@@ -33,14 +33,14 @@ def brute(step, theta_samples, triggers, level):
 def test_irq_edges_match_a_brute_force_walk(mode, moves, theta0):
     enc = Encoder(theta0=theta0)
     enc.set_triggers(MODES[mode])
-    theta = theta0 + np.concatenate([[0.0], np.cumsum(moves)])
-    t = np.arange(theta.size) * 1000.0
-    times, bounds, back = enc.irq_edges(t, theta)
+    theta = (theta0 + np.concatenate([[0.0], np.cumsum(moves)])).tolist()
+    t = [1000.0 * k for k in range(len(theta))]
+    times, bounds, back, level = enc.irq_edges(t, theta)
     expect, end_level = brute(enc.step, theta, MODES[mode], int(math.floor(theta0 / enc.step)))
-    assert enc.level == end_level
+    assert level == end_level
     got = [(int(1 - (b & 1)), -1 if k else 1) for b, k in zip(bounds, back)]
     assert got == expect
-    assert np.all(np.diff(times) >= 0)
+    assert all(b >= a for a, b in zip(times, times[1:]))
 
 
 def test_edge_times_at_constant_speed_are_exact():
@@ -48,6 +48,15 @@ def test_edge_times_at_constant_speed_are_exact():
     enc.set_triggers(MODES["x4"])
     omega = 10.0  # rad/s
     t = np.linspace(0.0, 10000.0, 9)
-    times, _, _ = enc.irq_edges(t, omega * t * 1e-6)
-    expect = np.arange(1, times.size + 1) * enc.step / omega * 1e6
-    assert np.max(np.abs(times - expect)) < 1e-6
+    times, _, _, _ = enc.irq_edges(t.tolist(), (omega * t * 1e-6).tolist())
+    expect = np.arange(1, len(times) + 1) * enc.step / omega * 1e6
+    assert np.max(np.abs(np.array(times) - expect)) < 1e-6
+
+
+def test_channel_states_between_samples():
+    enc = Encoder()
+    step = enc.step
+    t = [0.0, 100.0, 200.0]
+    theta = [0.0, 4.0 * step, 8.0 * step]  # one level every 25 us
+    got = enc.states_at(t, theta, [10.0, 30.0, 60.0, 80.0, 110.0, 190.0])
+    assert got == [GRAY[0], GRAY[1], GRAY[2], GRAY[3], GRAY[0], GRAY[3]]
