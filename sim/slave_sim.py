@@ -13,12 +13,12 @@ from sim.hal import GpioPort, HBridge, PwmBank, SimClock, SimPin, SimPWM
 from sim.irq import IrqService
 from sim.plant import DEFAULT_MOTOR, MotorPlant, input_block
 from sim.trace import Trace
-from slave import app
+from slave import app, pins
 
-# Pin map of firmware/slave/board.py (the simulator wires the same GPIO numbers).
-ENC_BITS = ((4, 5), (12, 14))  # (A, B) per wheel
-PWM_BITS = (13, 15)
-DIR_BITS = (0, 2)
+# The board's own pin map (slave.pins): the simulator wires the same GPIO numbers.
+ENC_BITS = ((pins.ENC_L_A, pins.ENC_L_B), (pins.ENC_R_A, pins.ENC_R_B))  # (A, B) per wheel
+PWM_BITS = (pins.PWM_L, pins.PWM_R)
+DIR_BITS = (pins.DIR_L, pins.DIR_R)
 SUBSTEPS = 8  # plant samples per control period for the angle and edge times
 _FRACTIONS = [k / SUBSTEPS for k in range(SUBSTEPS + 1)]
 START_TICKS = (1 << 30) - 3_000_000  # ticks_us starts 3 s before its wrap, so every run crosses it
@@ -53,7 +53,7 @@ class SlaveSim:
             "pwm_r": pwms[1],
             "dir_l": dirs[0],
             "dir_r": dirs[1],
-            "hard": False,
+            "hard": pins.HARD_IRQ,
         }
         self.loop = app.build(hw, config)
         self.bridges = [HBridge(pwms[w], dirs[w]) for w in range(2)]

@@ -1,26 +1,11 @@
-# The slave board: pin map, PWM, encoder pins and clock from `machine`, injected into the logic (slave.app).
-#
-# Pin map (docs/pins.md): encoders L 4/5, R 12/14; L298N ENA 13, ENB 15 (board pull-down keeps it off through reset);
-# direction IN1 L 0, R 2 (IN2 = NOT IN1 by an inverter); UART0 1/3 for the master link; GPIO16 maintenance jumper.
+# The slave board: PWM, encoder pins and clock from `machine` on the pin map of slave.pins, injected into the logic.
 import time
 
 import machine
 
 from slave import app
-
-PWM_L = 13
-PWM_R = 15
-DIR_L = 0
-DIR_R = 2
-ENC_L_A = 4
-ENC_L_B = 5
-ENC_R_A = 12
-ENC_R_B = 14
-MAINTENANCE = 16  # pulled up externally (10 k); a jumper to GND at power-up keeps the firmware from starting
-GPIO_IN = 0x60000318  # GPIO0..15 input levels, one read gives both channels of both encoders
-HARD_IRQ = False  # the ESP8266 port has no hard pin IRQs: every handler is scheduled
-PWM_FREQ = 1000  # Hz; one frequency is shared by every channel, 1 kHz is the port's maximum
-
+from slave.pins import (DIR_L, DIR_R, ENC_L_A, ENC_L_B, ENC_R_A, ENC_R_B, GPIO_IN, HARD_IRQ, MAINTENANCE, PWM_FREQ,
+                        PWM_L, PWM_R)
 
 def hardware():
     # Enables first and at duty 0, so a motor cannot twitch while the rest comes up. (The stubs lack the esp8266

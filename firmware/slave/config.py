@@ -12,7 +12,7 @@ DEFAULTS = {
     "direction_hint": True,
     "hint_on_rad_s": 6.0,
     "hint_off_rad_s": 4.0,
-    "estimator": "ma",  # "ma" (the dissertation's moving average) or "pll" (tracking loop); docs/estimators.md
+    "estimator": "ma",  # "ma" (the dissertation's moving average) or "pll" (tracking loop); docs/anti-windup.md
     "ma_window": 2,
     "pll_bandwidth": 30.0,  # rad/s; must stay below loop_hz / 2
     "loop_hz": 100,

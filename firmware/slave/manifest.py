@@ -8,6 +8,7 @@ FILES = (
     ("slave/control.py", "slave/control.py"),
     ("slave/config.py", "slave/config.py"),
     ("slave/app.py", "slave/app.py"),
+    ("slave/pins.py", "slave/pins.py"),
     ("slave/board.py", "slave/board.py"),
     ("slave/main.py", "main.py"),
 )

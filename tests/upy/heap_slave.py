@@ -6,7 +6,7 @@ gc.collect()
 free0 = gc.mem_free()
 
 from sim.hal import GpioPort, PwmBank, SimClock, SimPin, SimPWM
-from slave import app
+from slave import app, pins as P
 
 clock = SimClock((1 << 30) - 5000000)
 port = GpioPort()
@@ -15,13 +15,13 @@ hw = {
     "clock": clock,
     "port": port.regs,
     "addr": 0,
-    "enc_l": (SimPin(port, 4), SimPin(port, 5), 4, 5),
-    "enc_r": (SimPin(port, 12), SimPin(port, 14), 12, 14),
-    "pwm_l": SimPWM(bank, SimPin(port, 13, SimPin.OUT, 0), freq=1000, duty=0),
-    "pwm_r": SimPWM(bank, SimPin(port, 15, SimPin.OUT, 0), freq=1000, duty=0),
-    "dir_l": SimPin(port, 0, SimPin.OUT, 0),
-    "dir_r": SimPin(port, 2, SimPin.OUT, 0),
-    "hard": False,
+    "enc_l": (SimPin(port, P.ENC_L_A), SimPin(port, P.ENC_L_B), P.ENC_L_A, P.ENC_L_B),
+    "enc_r": (SimPin(port, P.ENC_R_A), SimPin(port, P.ENC_R_B), P.ENC_R_A, P.ENC_R_B),
+    "pwm_l": SimPWM(bank, SimPin(port, P.PWM_L, SimPin.OUT, 0), freq=P.PWM_FREQ, duty=0),
+    "pwm_r": SimPWM(bank, SimPin(port, P.PWM_R, SimPin.OUT, 0), freq=P.PWM_FREQ, duty=0),
+    "dir_l": SimPin(port, P.DIR_L, SimPin.OUT, 0),
+    "dir_r": SimPin(port, P.DIR_R, SimPin.OUT, 0),
+    "hard": P.HARD_IRQ,
 }
 loop = app.build(hw)
 gc.collect()
@@ -33,10 +33,9 @@ low = gc.mem_free()
 for k in range(1, 2001):
     # about 12 counts per tick each way, through the real handlers
     for _ in range(12):
-        port.regs[0] = 1 << 4
+        port.regs[0] = 1 << P.ENC_L_A  # left: A rises with B low, forward
         ha(hw["enc_l"][0])
-        port.regs[0] = 0
-        port.regs[0] = (1 << 12) | (1 << 14)
+        port.regs[0] = (1 << P.ENC_R_A) | (1 << P.ENC_R_B)  # right: A rises with B high, backward
         hr(hw["enc_r"][0])
         port.regs[0] = 0
     clock.advance_to(10000 * k)
