@@ -30,7 +30,10 @@ def _bits_table(bit_a, bit_b):
 
 class SlaveSim:
     def __init__(self, config=None, motors=None, irq=None, seed=0, noise_rad_s=0.02, coupling=0.0,
-                 load=None, start_ticks_us=START_TICKS):
+                 load=None, start_ticks_us=START_TICKS, link=False, uart_faults=None, store_path=None):
+        """link=True runs the whole slave (slave.node: UART commands, watchdog, telemetry) on a simulated UART
+        whose host end is `down` (host to slave) and `up` (slave to host); otherwise the velocity loop alone,
+        with set_setpoints() standing in for the link."""
         motors = motors or {}
         self.rng = np.random.default_rng(seed)
         self.clock = SimClock(start_ticks_us)
@@ -55,22 +58,49 @@ class SlaveSim:
             "dir_r": dirs[1],
             "hard": pins.HARD_IRQ,
         }
-        self.loop = app.build(hw, config)
+        base = dict(config or {})
+        self.node = None
+        if link:
+            import os
+            import tempfile
+
+            from sim.uart import SimUart, UartLine
+            from slave.node import SlaveNode
+            from slave.store import Store
+
+            self.down = UartLine(faults=uart_faults, seed=seed + 1)
+            self.up = UartLine(seed=seed + 2)
+            if store_path is None:
+                store_path = os.path.join(tempfile.mkdtemp(prefix="ddr-slave-"), "slave.json")
+            self.node = SlaveNode(SimUart(self.clock, self.down, self.up), self.clock,
+                                  lambda ov: app.build(hw, dict(base, **ov)), Store(os, store_path))
+        else:
+            self._loop = app.build(hw, base)
         self.bridges = [HBridge(pwms[w], dirs[w]) for w in range(2)]
         self.plants = [MotorPlant(motors.get(side, DEFAULT_MOTOR), coupling, noise_rad_s, self.rng)
                        for side in ("l", "r")]
         self.load = load  # optional f(t_s) -> (load_l, load_r) in equivalent duty, subtracted from the drive
         self.irq = IrqService(irq)
-        # IRQ sources as the firmware registered them on the pins: source id = 4 * backward + 2 * wheel + channel
-        # (the direction rides along only so that counts_lost can leave out callbacks still queued)
-        self._handlers = []
+        self._wired = None
+        self._wire_irqs()
+        self.ideal_counts = [0, 0]  # what a decoder with no latency and no queue counts: +1 forward, -1 backward
+        self.t_us = 0.0  # simulator time of the last firmware tick
+
+    @property
+    def loop(self):
+        return self.node.loop if self.node is not None else self._loop
+
+    def _wire_irqs(self):
+        """Read the IRQs the firmware registered on the pins (again whenever it rebuilt its loop).
+        Source id = 4 * backward + 2 * wheel + channel; the direction rides along only so that counts_lost can
+        leave out callbacks still queued."""
+        self._wired = self.loop
         for w in range(2):
             self.encoders[w].set_triggers({ch: self.enc_pins[w][ch].trigger for ch in range(2)})
+        self._handlers = []
         for src in range(8):
             pin = self.enc_pins[(src >> 1) & 1][src & 1]
             self._handlers.append((pin.handler, pin))
-        self.ideal_counts = [0, 0]  # what a decoder with no latency and no queue counts: +1 forward, -1 backward
-        self.t_us = 0.0  # simulator time of the last firmware tick
 
     def _set_enc_levels(self):
         regs = self.port.regs
@@ -144,6 +174,8 @@ class SlaveSim:
         handlers = self._handlers
         for src, sl, sr in zip(srcs, st_l, st_r):
             handler, pin = handlers[src]
+            if handler is None:  # the IRQ was taken off while its callback sat in the queue
+                continue
             regs[0] = base | bits_l[sl] | bits_r[sr]
             handler(pin)
         self._set_enc_levels()
@@ -175,9 +207,21 @@ class SlaveSim:
         self._callbacks(samples, t_end)
         self.clock.advance_to(math.ceil(t_end))
         self.t_us = t_end
-        if not loop.poll():
+        ticked = self.node.poll() if self.node is not None else loop.poll()
+        if not ticked:
             raise RuntimeError("the firmware's loop did not tick when due")
+        if self.loop is not self._wired:
+            self._wire_irqs()
         return self.t_us
+
+    def host_write(self, data):
+        """Bytes from the host (or master) end onto the line to the slave, now."""
+        self.down.send(data, self.clock.now_us)
+
+    def host_read(self):
+        """Every byte the slave has sent that has arrived at the host end by now."""
+        self.up.deliver(self.clock.now_us)
+        return self.up.take(self.up.waiting())
 
     def hold_duties(self, left, right):
         """Open loop: the PI stays out and the motors keep these duties (the decoder and estimator still run)."""

@@ -1,9 +1,12 @@
 # The slave board: PWM, encoder pins and clock from `machine` on the pin map of slave.pins, injected into the logic.
+import os
 import time
 
 import machine
 
 from slave import app
+from slave.node import SlaveNode
+from slave.store import Store
 from slave.pins import (DIR_L, DIR_R, ENC_L_A, ENC_L_B, ENC_R_A, ENC_R_B, GPIO_IN, HARD_IRQ, MAINTENANCE, PWM_FREQ,
                         PWM_L, PWM_R)
 
@@ -36,12 +39,15 @@ def maintenance_requested(window_ms=3000):
     return jumper.value() == 0
 
 
-def run(overrides=None):
+def run():
     hw = hardware()
     if maintenance_requested():
         return
     machine.freq(160000000)
-    loop = app.build(hw, overrides)
-    poll = loop.poll
+    # UART0 carries the master link from here on: detach the REPL (after the escape window, never in boot.py)
+    uart = machine.UART(0, 115200, rxbuf=256, timeout=0)
+    os.dupterm(None, 1)
+    node = SlaveNode(uart, time, lambda overrides: app.build(hw, overrides), Store(os))
+    poll = node.poll
     while True:
         poll()

@@ -47,10 +47,9 @@ class QuadratureDecoder:
         if mode == X4:
             handler = self._edge_x4
             pin_b.irq(handler=handler, trigger=both, hard=hard)
-        elif mode == X2:
-            handler = self._edge_x2
         else:
-            handler = self._edge_x1
+            handler = self._edge_x2 if mode == X2 else self._edge_x1
+            pin_b.irq(handler=None)  # a decoder built before, in x4, may have left one there
         pin_a.irq(handler=handler, trigger=pin_a.IRQ_RISING if mode == X1 else both, hard=hard)
 
     def resync(self):

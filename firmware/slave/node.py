@@ -1,0 +1,311 @@
+# The slave on the wire: commands in, telemetry out, modes, and the watchdog that stops the wheels on its own.
+#
+# Modes: DISARMED (motors off) -> SET_MODE ARMED -> wheel speeds from SET_SPEED; BENCH: open-loop duty from
+# SET_DUTY; FAILSAFE: no valid frame for 500 ms, motors off until an acknowledged SET_MODE; ESTOP: latched by an
+# ESTOP frame, cleared only by SET_MODE(DISARMED, clear_estop=1). A SET_SPEED older than min(ttl, 300 ms) ramps the
+# wheels to zero and is never resumed: only a new command moves them again (docs/protocol.md).
+from common import frame
+from common import messages as M
+from slave import config as config_mod
+from slave.store import gains_from_e4, gains_to_e4
+
+CMD_TIMEOUT_MS = 300
+LINK_TIMEOUT_MS = 500
+TELEMETRY_MS = 20  # 50 Hz
+HEARTBEAT_MS = 50  # 20 Hz
+STATS_MS = 1000
+DECEL_RAD_S2 = 200.0  # the stale-command ramp to zero
+SPEED_LIMIT_CRAD_S = 10000  # |SET_SPEED| above 100 rad/s is refused as a bad argument
+_ESTIMATORS = ("ma", "pll")
+_AWCS = ("none", "clamp", "static")
+
+
+class SlaveNode:
+    """`build(overrides)` returns a new velocity loop (slave.app.build bound to the hardware)."""
+
+    def __init__(self, uart, clock, build, store):
+        self.uart = uart
+        self.clock = clock
+        self._build = build
+        self.store = store
+        self.flags = 0
+        settings, ok = store.load()
+        if not ok:
+            self.flags |= M.FLAG_CONFIG_DEFAULTS
+            settings = None
+        self.overrides = {}
+        self.gains_e4 = {}
+        self._apply_settings(settings)
+        self.loop = self._make_loop()
+        self.mode = M.DISARMED
+        self._rx = bytearray(128)
+        self.parser = frame.Parser(self._on_frame, M.SCHEMAS, M.SIZES)
+        self.tx = M.Encoder()  # replies, telemetry and heartbeats share one sequence space
+        now = clock.ticks_ms()
+        self._t0 = now
+        self._last_frame = now
+        self._cmd_deadline = now
+        self._cmd_live = False
+        self._duty_cmd = (0, 0)
+        self._sp_cmd = [0.0, 0.0]  # rad/s, the last command
+        self._sp = [0.0, 0.0]  # rad/s, what the loop is given (ramps when the command is stale)
+        self._last_poll = now
+        self._next_tlm = now
+        self._next_hb = now
+        self._next_stats = now
+        self._peer_seq = -1
+        self._peer_id = -1
+        self.seq_gap = 0
+        self.duplicates = 0
+        self.last_err = 0
+        self._motors_off()
+
+    # settings -------------------------------------------------------------------------------------------------
+
+    def _apply_settings(self, settings):
+        cfg = dict(settings["config"]) if settings else {}
+        for side in ("l", "r"):
+            if settings:
+                e4 = list(settings["gains_e4"][side])
+            else:
+                e4 = gains_to_e4(config_mod.DEFAULTS["gains_" + side])
+            self.gains_e4[side] = e4
+            cfg["gains_" + side] = gains_from_e4(e4)
+        try:
+            config_mod.merged(cfg)
+        except ValueError:
+            self.flags |= M.FLAG_CONFIG_DEFAULTS
+            cfg = {"gains_l": config_mod.DEFAULTS["gains_l"], "gains_r": config_mod.DEFAULTS["gains_r"]}
+            for side in ("l", "r"):
+                self.gains_e4[side] = gains_to_e4(cfg["gains_" + side])
+        self.overrides = cfg
+
+    def _make_loop(self):
+        return self._build(self.overrides)
+
+    def _persist(self):
+        cfg = {}
+        for k in self.overrides:
+            if not k.startswith("gains_"):
+                cfg[k] = self.overrides[k]
+        try:
+            self.store.save(cfg, self.gains_e4)
+        except OSError:
+            self.last_err = 1  # the setting applies now but did not persist
+
+    # motors ---------------------------------------------------------------------------------------------------
+
+    def _motors_off(self):
+        for wheel in self.loop.wheels:
+            wheel.enabled = False
+            wheel.pi.reset()
+            wheel.setpoint = 0.0
+            wheel.motor.coast()
+        self._sp = [0.0, 0.0]
+        self._sp_cmd = [0.0, 0.0]
+        self._cmd_live = False
+
+    def _enter(self, mode):
+        self.mode = mode
+        self._motors_off()
+        if mode == M.ARMED:
+            for wheel in self.loop.wheels:
+                wheel.enabled = True
+
+    # the wire -------------------------------------------------------------------------------------------------
+
+    def _send(self, msg_id, values, flags=0):
+        self.uart.write(self.tx.encode(msg_id, values, flags))
+
+    def _ack(self, msg_id, seq, result):
+        self._send(M.ACK, (msg_id, seq, result))
+
+    def _on_frame(self, msg_id, seq, flags, body, n):
+        now = self.clock.ticks_ms()
+        duplicate = seq == self._peer_seq and msg_id == self._peer_id
+        if self._peer_seq >= 0 and not duplicate:
+            self.seq_gap += (seq - self._peer_seq - 1) & 0xFF
+        self._peer_seq = seq
+        self._peer_id = msg_id
+        if duplicate:
+            self.duplicates += 1
+            if flags & frame.FLAG_ACK_REQ:
+                self._ack(msg_id, seq, M.OK)  # re-acknowledged, not re-applied
+            return
+        self._last_frame = now  # only a new valid frame keeps the link alive
+        result = self._handle(msg_id, M.unpack(msg_id, body), now)
+        if flags & frame.FLAG_ACK_REQ and result is not None:
+            self._ack(msg_id, seq, result)
+
+    def _handle(self, msg_id, v, now):
+        mode = self.mode
+        if msg_id == M.ESTOP:
+            self._enter(M.ESTOPPED)
+            return M.OK
+        if msg_id == M.HEARTBEAT:
+            return M.OK
+        if msg_id == M.SET_SPEED:
+            if mode != M.ARMED:
+                return M.BAD_STATE
+            left, right, ttl = v
+            if not (-SPEED_LIMIT_CRAD_S <= left <= SPEED_LIMIT_CRAD_S and -SPEED_LIMIT_CRAD_S <= right <= SPEED_LIMIT_CRAD_S):
+                return M.BAD_ARG
+            self._sp_cmd = [left / 100.0, right / 100.0]
+            self._sp = [left / 100.0, right / 100.0]
+            self._cmd_deadline = self.clock.ticks_add(now, ttl if ttl < CMD_TIMEOUT_MS else CMD_TIMEOUT_MS)
+            self._cmd_live = True
+            return M.OK
+        if msg_id == M.SET_DUTY:
+            if mode != M.BENCH:
+                return M.BAD_STATE
+            left, right, ttl = v
+            if not (-1023 <= left <= 1023 and -1023 <= right <= 1023):
+                return M.BAD_ARG
+            self._duty_cmd = (left, right)
+            self._cmd_deadline = self.clock.ticks_add(now, ttl if ttl < CMD_TIMEOUT_MS else CMD_TIMEOUT_MS)
+            self._cmd_live = True
+            return M.OK
+        if msg_id == M.SET_MODE:
+            return self._set_mode(v[0], v[1])
+        if msg_id == M.SET_GAINS:
+            return self._set_gains(v)
+        if msg_id == M.GET_GAINS:
+            side = v[0]
+            if side > 1:
+                return M.BAD_ARG
+            e4 = self.gains_e4["lr"[side]]
+            self._send(M.GAINS, (side, e4[0], e4[1], e4[2]))
+            return None
+        if msg_id == M.SET_CONFIG:
+            return self._set_config(v)
+        if msg_id == M.GET_CONFIG:
+            self._send(M.CONFIG, self._config_values())
+            return None
+        return M.UNSUPPORTED
+
+    def _set_mode(self, mode, clear):
+        if self.mode == M.ESTOPPED:
+            if mode == M.DISARMED and clear == 1:
+                self._enter(M.DISARMED)
+                return M.OK
+            return M.BAD_STATE
+        if mode not in (M.DISARMED, M.ARMED, M.BENCH):
+            return M.BAD_ARG
+        self._enter(mode)
+        return M.OK
+
+    def _set_gains(self, v):
+        if self.mode != M.DISARMED:
+            return M.BAD_STATE
+        side, kp, ki, awc = v
+        if side > 2 or not all(0 <= g < (1 << 30) for g in (kp, ki, awc)):
+            return M.BAD_ARG
+        for s in ((0, 1) if side == 2 else (side,)):
+            name = "lr"[s]
+            self.gains_e4[name] = [kp, ki, awc]
+            g = gains_from_e4(self.gains_e4[name])
+            self.overrides["gains_" + name] = g
+            self.loop.wheels[s].pi.set_gains(g["kp"], g["ki"], g["awc_gain"])
+        self._persist()
+        return M.OK
+
+    def _config_values(self):
+        c = config_mod.merged(self.overrides)
+        return (c["decode"], _ESTIMATORS.index(c["estimator"]), c["ma_window"], c["loop_hz"], _AWCS.index(c["awc"]),
+                int(c["pll_bandwidth"] * 10), c["duty_limit"], c["deadzone_comp"])
+
+    def _set_config(self, v):
+        if self.mode != M.DISARMED:
+            return M.BAD_STATE
+        decode, est, window, hz, awc, bw, limit, dz = v
+        if est > 1 or awc > 2:
+            return M.BAD_ARG
+        cfg = dict(self.overrides)
+        cfg.update({"decode": decode, "estimator": _ESTIMATORS[est], "ma_window": window, "loop_hz": hz,
+                    "awc": _AWCS[awc], "pll_bandwidth": bw / 10.0, "duty_limit": limit, "deadzone_comp": dz})
+        try:
+            config_mod.merged(cfg)
+        except ValueError:
+            return M.BAD_ARG
+        self.overrides = cfg
+        self.loop = self._make_loop()  # new decoders re-register their pin IRQs
+        self._motors_off()
+        self._persist()
+        return M.OK
+
+    # the main-loop step ---------------------------------------------------------------------------------------
+
+    def poll(self):
+        """One pass of the slave's main loop: read the UART, keep the watchdog, tick the loop when due, report."""
+        clock = self.clock
+        n = self.uart.readinto(self._rx)
+        if n:
+            self.parser.feed(self._rx, n)
+        now = clock.ticks_ms()
+        dt = clock.ticks_diff(now, self._last_poll) * 0.001
+        self._last_poll = now
+        self._watchdog(now, dt)
+        ticked = self.loop.poll()
+        if clock.ticks_diff(now, self._next_tlm) >= 0:
+            self._next_tlm = clock.ticks_add(now, TELEMETRY_MS)
+            self._telemetry(now)
+        if clock.ticks_diff(now, self._next_hb) >= 0:
+            self._next_hb = clock.ticks_add(now, HEARTBEAT_MS)
+            self._send(M.HEARTBEAT, (clock.ticks_diff(now, self._t0) & 0x3FFFFFFF, self.mode, self.status(),
+                                     self.last_err))
+        if clock.ticks_diff(now, self._next_stats) >= 0:
+            self._next_stats = clock.ticks_add(now, STATS_MS)
+            p = self.parser
+            self._send(M.LINK_STATS, (p.frames & 0xFFFF, p.crc_err & 0xFFFF, p.cobs_err & 0xFFFF,
+                                      p.overflow & 0xFFFF, (p.bad_len + p.bad_version) & 0xFFFF,
+                                      p.unknown_id & 0xFFFF, self.seq_gap & 0xFFFF,
+                                      getattr(self.uart, "overruns", 0) & 0xFFFF))
+        return ticked
+
+    def _watchdog(self, now, dt):
+        mode = self.mode
+        if mode in (M.DISARMED, M.ESTOPPED, M.FAILSAFE):
+            return
+        if self.clock.ticks_diff(now, self._last_frame) >= LINK_TIMEOUT_MS:
+            self._enter(M.FAILSAFE)
+            return
+        stale = self.clock.ticks_diff(now, self._cmd_deadline) >= 0
+        if mode == M.BENCH:
+            duty = self._duty_cmd if self._cmd_live and not stale else (0, 0)
+            for wheel, d in zip(self.loop.wheels, duty):
+                wheel.motor.set_duty(d)
+            return
+        if stale:
+            self._cmd_live = False
+            step = DECEL_RAD_S2 * dt
+            for i in range(2):
+                s = self._sp[i]
+                self._sp[i] = 0.0 if -step <= s <= step else (s - step if s > 0 else s + step)
+        w = self.loop.wheels
+        w[0].setpoint = self._sp[0]
+        w[1].setpoint = self._sp[1]
+
+    def status(self):
+        s = self.flags
+        if self.mode == M.ARMED and not self._cmd_live:
+            s |= M.FLAG_STALE_COMMAND
+        if self.mode == M.FAILSAFE:
+            s |= M.FLAG_LINK_LOST
+        for w in self.loop.wheels:
+            if w.pi.saturated:
+                s |= M.FLAG_SATURATED
+            if w.decoder.missed:
+                s |= M.FLAG_MISSED_EDGES
+        return s
+
+    def _telemetry(self, now):
+        wl, wr = self.loop.wheels
+        self._send(M.TELEMETRY, (
+            self.clock.ticks_diff(now, self._t0) & 0x3FFFFFFF,
+            _crad(wl.setpoint), _crad(wr.setpoint), _crad(wl.speed), _crad(wr.speed),
+            wl.count(), wr.count(), wl.motor.duty, wr.motor.duty, self.mode, self.status()))
+
+
+def _crad(w):
+    v = int(w * 100.0)
+    return 32767 if v > 32767 else (-32768 if v < -32768 else v)
