@@ -208,7 +208,7 @@ class SlaveSim:
         self.clock.advance_to(math.ceil(t_end))
         self.t_us = t_end
         ticked = self.node.poll() if self.node is not None else loop.poll()
-        if not ticked:
+        if not ticked and self.loop is loop:  # (a loop the firmware has just rebuilt is not due yet)
             raise RuntimeError("the firmware's loop did not tick when due")
         if self.loop is not self._wired:
             self._wire_irqs()

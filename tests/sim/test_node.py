@@ -1,0 +1,192 @@
+# The slave on the wire, in virtual time: modes, the command watchdog, ESTOP, sequencing, gains and config,
+# and what a bad settings file does. (Invariants 7 to 9 of docs/protocol.md.)
+import numpy as np
+
+from common import messages as M
+from sim.bench_host import SimHost
+
+
+def armed(**kw):
+    h = SimHost(**kw)
+    assert h.request(M.SET_MODE, (M.ARMED, 0)) == M.OK
+    return h
+
+
+def duties(h):
+    return [w.motor.duty for w in h.node.loop.wheels]
+
+
+def test_disarmed_at_start_and_set_speed_is_refused_until_armed():
+    h = SimHost()
+    assert h.node.mode == M.DISARMED
+    assert h.request(M.SET_SPEED, (2000, 2000, 300)) == M.BAD_STATE
+    h.run(0.3)
+    assert duties(h) == [0, 0]
+
+
+def test_speed_commands_drive_the_wheels():
+    h = armed()
+    h.run(0.6, every=0.1, each=lambda t: h.send(M.SET_SPEED, (2500, -1500, 300)))
+    assert abs(h.sim.plants[0].omega - 25.0) < 1.5 and abs(h.sim.plants[1].omega + 15.0) < 1.5
+    tlm = h.peer.latest[M.TELEMETRY].fields()
+    assert abs(tlm["sp_l_crad_s"] - 2500) <= 1 and tlm["mode"] == M.ARMED
+
+
+def test_a_stale_command_ramps_to_zero_and_never_resumes():
+    h = armed(start_ticks_us=(1 << 30) - 200000)  # the ticks_us wrap falls inside the test
+    h.send(M.SET_SPEED, (3000, 3000, 200))
+    h.run(0.15, every=0.05, each=lambda t: h.send(M.HEARTBEAT, (0, 0, 0, 0)))
+    assert h.node.loop.wheels[0].setpoint == 30.0
+    h.run(0.1, every=0.05, each=lambda t: h.send(M.HEARTBEAT, (0, 0, 0, 0)))  # ttl 200 ms has passed
+    assert h.node.loop.wheels[0].setpoint < 30.0
+    assert h.node.status() & M.FLAG_STALE_COMMAND
+    h.run(0.5, every=0.05, each=lambda t: h.send(M.HEARTBEAT, (0, 0, 0, 0)))
+    assert h.node.loop.wheels[0].setpoint == 0.0 and h.node.mode == M.ARMED  # heartbeats keep it armed
+    assert abs(h.sim.plants[0].omega) < 1.0
+
+
+def test_the_ttl_is_capped_at_300_ms():
+    h = armed()
+    h.send(M.SET_SPEED, (3000, 3000, 60000))
+    h.run(0.29, every=0.05, each=lambda t: h.send(M.HEARTBEAT, (0, 0, 0, 0)))
+    assert h.node.loop.wheels[0].setpoint == 30.0
+    h.run(0.03, every=0.05, each=lambda t: h.send(M.HEARTBEAT, (0, 0, 0, 0)))
+    assert h.node.loop.wheels[0].setpoint < 30.0
+
+
+def test_silence_means_failsafe_with_motors_off_and_no_resume():
+    h = armed()
+    h.run(0.3, every=0.1, each=lambda t: h.send(M.SET_SPEED, (3000, 3000, 300)))
+    h.run(0.55)
+    assert h.node.mode == M.FAILSAFE and duties(h) == [0, 0]
+    h.send(M.SET_SPEED, (3000, 3000, 300))  # the link is back: still no motion without re-arming
+    h.run(0.2)
+    assert h.node.mode == M.FAILSAFE and duties(h) == [0, 0]
+    assert h.request(M.SET_MODE, (M.ARMED, 0)) == M.OK
+
+
+def test_corrupt_and_unknown_frames_do_not_feed_the_watchdog():
+    h = armed()
+    good = h.peer.frame(M.SET_SPEED, (3000, 3000, 300))
+    bad = bytearray(good)
+    bad[5] ^= 0x40
+    h.write(good)
+    h.run(0.2, every=0.02, each=lambda t: h.write(bytes(bad)))
+    h.run(0.15, every=0.02, each=lambda t: h.write(b"\x00\x05\x10\x7e\x01\x01\x01\x00"))
+    assert h.node.loop.wheels[0].setpoint < 30.0  # the one good command went stale at 300 ms
+    h.run(0.25, every=0.02, each=lambda t: h.write(bytes(bad)))
+    assert h.node.mode == M.FAILSAFE
+    assert h.node.parser.crc_err + h.node.parser.cobs_err + h.node.parser.bad_len > 20
+
+
+def test_estop_latches_until_an_acknowledged_clear():
+    h = armed()
+    h.run(0.3, every=0.05, each=lambda t: h.send(M.SET_SPEED, (3000, 3000, 300)))
+    h.send(M.ESTOP, (1,))
+    h.step(2)
+    assert h.node.mode == M.ESTOPPED and duties(h) == [0, 0]
+    h.run(0.3, every=0.05, each=lambda t: h.send(M.SET_SPEED, (3000, 3000, 300)))
+    assert duties(h) == [0, 0]
+    assert h.request(M.SET_MODE, (M.ARMED, 0)) == M.BAD_STATE
+    assert h.request(M.SET_MODE, (M.DISARMED, 0)) == M.BAD_STATE
+    assert h.request(M.SET_MODE, (M.DISARMED, 1)) == M.OK
+    assert h.node.mode == M.DISARMED
+
+
+def test_estop_is_accepted_in_every_mode():
+    for mode in (M.DISARMED, M.ARMED, M.BENCH):
+        h = SimHost()
+        h.request(M.SET_MODE, (mode, 0))
+        h.send(M.ESTOP, (2,))
+        h.step(2)
+        assert h.node.mode == M.ESTOPPED, mode
+
+
+def test_duplicates_apply_once_and_are_acknowledged_again():
+    h = SimHost()
+    frame_bytes = h.peer.frame(M.SET_GAINS, (0, 10000, 20000, 30000), ack=True)
+    h.write(frame_bytes)
+    h.step(2)
+    h.node.gains_e4["l"] = [1, 2, 3]  # if the duplicate were applied, this would be overwritten
+    h.write(frame_bytes)
+    h.step(2)
+    assert h.node.gains_e4["l"] == [1, 2, 3]
+    assert len(h.acks(M.SET_GAINS)) == 2 and h.node.duplicates == 1
+
+
+def test_sequence_gaps_are_counted():
+    h = SimHost()
+    for k in range(10):
+        data = h.peer.frame(M.HEARTBEAT, (k, 0, 0, 0))
+        if k not in (3, 4, 7):
+            h.write(data)
+        h.step(1)
+    assert h.node.seq_gap == 3
+
+
+def test_gains_are_bit_exact_and_survive_a_reboot(tmp_path):
+    path = str(tmp_path / "slave.json")
+    h = SimHost(store_path=path)
+    assert h.request(M.SET_GAINS, (1, 123457, 7654321, 99)) == M.OK
+    h.send(M.GET_GAINS, (1,))
+    h.step(2)
+    assert h.peer.latest[M.GAINS].values == (1, 123457, 7654321, 99)
+    assert h.node.loop.wheels[1].pi.kp == 12.3457
+    again = SimHost(store_path=path)
+    assert again.node.gains_e4["r"] == [123457, 7654321, 99]
+    assert not again.node.flags & M.FLAG_CONFIG_DEFAULTS
+
+
+def test_bad_gains_and_bad_config_are_refused():
+    h = SimHost()
+    assert h.request(M.SET_GAINS, (3, 1, 1, 1)) == M.BAD_ARG
+    assert h.request(M.SET_GAINS, (0, -1, 1, 1)) == M.BAD_ARG
+    assert h.request(M.SET_CONFIG, (3, 0, 2, 100, 2, 300, 1023, 0)) == M.BAD_ARG  # decode 3
+    assert h.request(M.SET_CONFIG, (1, 0, 2, 250, 2, 300, 1023, 0)) == M.BAD_ARG  # 250 Hz
+
+
+def test_config_change_rebuilds_the_loop_and_its_interrupts(tmp_path):
+    h = SimHost(store_path=str(tmp_path / "s.json"))
+    assert h.request(M.SET_CONFIG, (2, 0, 2, 200, 1, 300, 1000, 40)) == M.OK
+    h.send(M.GET_CONFIG, (0,))
+    h.step(2)
+    assert h.peer.latest[M.CONFIG].values == (2, 0, 2, 200, 1, 300, 1000, 40)
+    assert h.sim.enc_pins[0][0].trigger == 3 and h.sim.enc_pins[0][1].trigger == 0  # x2: both edges of A
+    assert h.node.loop.period_us == 5000
+    h.request(M.SET_MODE, (M.ARMED, 0))
+    h.run(0.5, every=0.1, each=lambda t: h.send(M.SET_SPEED, (1000, 1000, 300)))
+    assert abs(h.sim.plants[0].omega - 10.0) < 1.0
+    assert h.sim.counts_lost() == [0, 0]
+
+
+def test_a_corrupt_settings_file_means_defaults_and_a_flag(tmp_path):
+    path = tmp_path / "slave.json"
+    path.write_text('{"version": 1, "check": 1, "body": {"config": {}, "gains_e4": {"l": [1,2,3], "r": [1,2,3]}}}')
+    h = SimHost(store_path=str(path))
+    assert h.node.flags & M.FLAG_CONFIG_DEFAULTS
+    assert h.node.gains_e4["l"] == [519000, 8650000, 300000]
+    h.step(6)
+    assert h.peer.latest[M.HEARTBEAT].values[2] & M.FLAG_CONFIG_DEFAULTS
+    path.write_text("not json at all {")
+    assert SimHost(store_path=str(path)).node.flags & M.FLAG_CONFIG_DEFAULTS
+
+
+def test_bench_mode_obeys_set_duty_with_its_own_timeout():
+    h = SimHost()
+    h.request(M.SET_MODE, (M.BENCH, 0))
+    h.send(M.SET_DUTY, (600, -300, 300))
+    h.run(0.2, every=0.05, each=lambda t: h.send(M.HEARTBEAT, (0, 0, 0, 0)))
+    assert duties(h) == [600, -300]
+    h.run(0.2, every=0.05, each=lambda t: h.send(M.HEARTBEAT, (0, 0, 0, 0)))
+    assert duties(h) == [0, 0]
+
+
+def test_telemetry_and_heartbeat_rates():
+    h = SimHost()
+    h.run(1.0)
+    names = [m.name for m in h.peer.inbox]
+    assert 45 <= names.count("TELEMETRY") <= 55
+    assert 18 <= names.count("HEARTBEAT") <= 22
+    assert names.count("LINK_STATS") >= 1
+    assert h.peer.stats()["crc_err"] == 0 and h.peer.seq_gap == 0
+    assert np.isfinite(h.sim.t_us)
