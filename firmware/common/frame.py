@@ -111,7 +111,7 @@ class Parser:
         return self.overflow + self.cobs_err + self.bad_version + self.unknown_id + self.bad_len + self.crc_err
 
     def feed(self, data, n=None):
-        """data: bytes-like; n: how many of its bytes (default all)."""
+        """data: bytes or bytearray (MicroPython's memoryview has no find); n: how many of its bytes (default all)."""
         n = len(data) if n is None else n
         i = 0
         acc = self._acc

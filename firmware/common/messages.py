@@ -1,7 +1,7 @@
 # The messages of the wire protocol: ids, payload layouts (little-endian, fixed point), schema bytes, pack/unpack.
 #
 # Units on the wire: wheel speeds in 0.01 rad/s (i16), duty -1023..1023 (i16), gains x 10^-4 (i32), times in ms.
-# docs/protocol.md specifies every field; the layout text below is also what each schema byte is computed from.
+# docs/protocol.md specifies every field.
 import struct
 
 from common import frame
@@ -22,25 +22,26 @@ LINK_STATS = 0x32
 SET_MODE = 0x40
 ESTOP = 0x41
 
-# id: (name, struct format, field names)
-LAYOUTS = {
-    HEARTBEAT: ("HEARTBEAT", "IBBB", "uptime_ms mode status last_err"),
-    SET_SPEED: ("SET_SPEED", "hhH", "left_crad_s right_crad_s ttl_ms"),
-    SET_GAINS: ("SET_GAINS", "Biii", "side kp_e4 ki_e4 awc_e4"),
-    GET_GAINS: ("GET_GAINS", "B", "side"),
-    GAINS: ("GAINS", "Biii", "side kp_e4 ki_e4 awc_e4"),
-    SET_CONFIG: ("SET_CONFIG", "BBBBBHHH", "decode estimator ma_window loop_hz awc pll_bw_dr_s duty_limit deadzone"),
-    GET_CONFIG: ("GET_CONFIG", "B", "reserved"),
-    CONFIG: ("CONFIG", "BBBBBHHH", "decode estimator ma_window loop_hz awc pll_bw_dr_s duty_limit deadzone"),
-    SET_DUTY: ("SET_DUTY", "hhH", "left_duty right_duty ttl_ms"),
-    TELEMETRY: ("TELEMETRY", "IhhhhiihhBB",
-                "t_ms sp_l_crad_s sp_r_crad_s w_l_crad_s w_r_crad_s count_l count_r duty_l duty_r mode flags"),
-    ACK: ("ACK", "BBB", "acked_id acked_seq result"),
-    ERROR: ("ERROR", "BHH", "code detail count"),
-    LINK_STATS: ("LINK_STATS", "HHHHHHHH", "frames crc_err cobs_err overflow bad_len unknown_id seq_gap uart_overrun"),
-    SET_MODE: ("SET_MODE", "BB", "mode clear_estop"),
-    ESTOP: ("ESTOP", "B", "reason"),
-}
+# id: struct format (little-endian) and schema byte. The schema byte is the CRC fold of "NAME format fields"; the
+# names and field names live with the host tools (ddr.protocol), which recompute every byte in a test, so the board
+# carries only what it executes (RAM is the ESP8266's scarcest resource).
+_TABLE = (
+    (HEARTBEAT, "<IBBB", 240),
+    (SET_SPEED, "<hhH", 66),
+    (SET_GAINS, "<Biii", 247),
+    (GET_GAINS, "<B", 87),
+    (GAINS, "<Biii", 109),
+    (SET_CONFIG, "<BBBBBHHH", 35),
+    (GET_CONFIG, "<B", 239),
+    (CONFIG, "<BBBBBHHH", 191),
+    (SET_DUTY, "<hhH", 79),
+    (TELEMETRY, "<IhhhhiihhBB", 146),
+    (ACK, "<BBB", 76),
+    (ERROR, "<BHH", 154),
+    (LINK_STATS, "<HHHHHHHH", 101),
+    (SET_MODE, "<BB", 58),
+    (ESTOP, "<B", 111),
+)
 
 # ACK results
 OK = 0
@@ -65,13 +66,13 @@ FLAG_SATURATED = 0x08  # a wheel's PI output is at its limit
 FLAG_MISSED_EDGES = 0x10  # the decoder has counted impossible transitions
 
 SCHEMAS = bytearray(256)
-SIZES = bytearray(b"\xff" * 256)
+SIZES = bytearray(b"\xff" * 256)  # payload length per id, 255 = unknown id
 FORMATS = {}
-for _id in LAYOUTS:
-    _name, _fmt, _fields = LAYOUTS[_id]
-    FORMATS[_id] = "<" + _fmt
-    SIZES[_id] = struct.calcsize("<" + _fmt)
-    SCHEMAS[_id] = frame.schema_byte(_name + " " + _fmt + " " + _fields)
+for _row in _TABLE:
+    FORMATS[_row[0]] = _row[1]
+    SIZES[_row[0]] = struct.calcsize(_row[1])
+    SCHEMAS[_row[0]] = _row[2]
+del _row
 
 
 def pack_into(msg_id, buf, *values):

@@ -49,6 +49,32 @@ def handler_costs():
     return out
 
 
+def codec_us_per_frame_upy():
+    env = dict(os.environ, MICROPYPATH="%s:%s" % (ROOT / "firmware", ROOT))
+    p = subprocess.run([micropython(), str(Path(__file__).with_name("bench_codec_upy.py"))], env=env,
+                       capture_output=True, text=True, timeout=600)
+    if p.returncode != 0:
+        raise DdrError("codec benchmark failed under micropython: " + ((p.stdout + p.stderr).strip().splitlines()
+                                                                        or ["?"])[-1])
+    return float(p.stdout.split()[-1])
+
+
+def uart_utilisation(baud=115200):
+    """Percent of each UART direction the planned traffic uses (10 bits a byte): slave to master TELEMETRY 50 Hz,
+    HEARTBEAT 20 Hz, LINK_STATS 1 Hz; master to slave SET_SPEED 50 Hz, HEARTBEAT 20 Hz."""
+    from common import messages as M
+
+    e = M.Encoder()
+
+    def size(msg_id):
+        return len(e.encode(msg_id, (0,) * len(M.FORMATS[msg_id][1:])))
+
+    up = 50 * size(M.TELEMETRY) + 20 * size(M.HEARTBEAT) + 1 * size(M.LINK_STATS)
+    down = 50 * size(M.SET_SPEED) + 20 * size(M.HEARTBEAT)
+    cap = baud / 10.0
+    return 100.0 * up / cap, 100.0 * down / cap
+
+
 def run_all(progress=None):
     from slave import config
 
@@ -56,6 +82,8 @@ def run_all(progress=None):
     if progress:
         progress(1, 2)
     costs = handler_costs()
+    codec = codec_us_per_frame_upy()
+    up, down = uart_utilisation()
     if progress:
         progress(2, 2)
     mode = config.DEFAULTS["decode"]
@@ -67,6 +95,10 @@ def run_all(progress=None):
         "encoder_handler_ns": costs[(mode, "channels")][0],
         "empty_call_ns": costs[(mode, "channels")][1],
         "default_decode_mode": mode,
+        "codec_us_per_frame_upy": codec,
+        "uart_utilisation_percent": round(max(up, down), 1),
+        "uart_utilisation_slave_to_master_percent": round(up, 1),
+        "uart_utilisation_master_to_slave_percent": round(down, 1),
     }
     for (m, path), (_, _, ratio) in sorted(costs.items()):
         result["encoder_handler_cost_ratio_x%d_%s" % (m, path)] = ratio

@@ -122,6 +122,34 @@ def cmd_sim_encoders(args):
     return 0
 
 
+def cmd_sim_faults(args):
+    from ddr import faults
+
+    result = faults.run(args.seed, progress=_progress)
+    if args.json:
+        print(to_json(result))
+    else:
+        for k, v in result.items():
+            print("%-28s %s" % (k, _fmt(v) if not isinstance(v, dict) else v))
+    return 0 if result["crashes"] == 0 and result["corrupt_accepted"] <= result["corrupt_accept_bound"] else 1
+
+
+def cmd_sim_serve(args):
+    from sim.endpoint import PtyEndpoint
+    from sim.slave_sim import SlaveSim
+
+    ep = PtyEndpoint(SlaveSim(link=True, seed=args.seed), realtime=True)
+    print("simulated slave on %s (115200 baud, real time); Ctrl-C stops it" % ep.start(), flush=True)
+    try:
+        while ep._thread is not None and ep._thread.is_alive():
+            ep._thread.join(0.5)
+    finally:
+        ep.close()
+    if ep.error:
+        raise DdrError("the simulated slave stopped: " + ep.error)
+    return 0
+
+
 def cmd_bench(args):
     from ddr import bench
 
@@ -170,6 +198,15 @@ def build_parser():
     enc.add_argument("--no-hint", action="store_true", help="always read the direction from the channels")
     enc.add_argument("--json", action="store_true")
     enc.set_defaults(func=cmd_sim_encoders)
+
+    flt = sim.add_parser("faults", help="fault campaign on the simulated slave's command link")
+    flt.add_argument("--seed", type=int, default=0)
+    flt.add_argument("--json", action="store_true")
+    flt.set_defaults(func=cmd_sim_faults)
+
+    serve = sim.add_parser("serve", help="the simulated slave on a pty, for any serial program to open")
+    serve.add_argument("--seed", type=int, default=0)
+    serve.set_defaults(func=cmd_sim_serve)
 
     bench = sub.add_parser("bench", help="performance figures (simulator speed, encoder handler cost)")
     bench.add_argument("--json", action="store_true")

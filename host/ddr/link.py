@@ -6,10 +6,8 @@ from collections import deque
 
 from common import frame
 from common import messages as M
+from ddr import protocol
 from ddr.errors import DdrError
-
-NAMES = {msg_id: layout[0] for msg_id, layout in M.LAYOUTS.items()}
-RESULTS = ("OK", "BAD_ARG", "BAD_STATE", "UNSUPPORTED", "BUSY")
 
 
 class LinkError(DdrError):
@@ -26,10 +24,10 @@ class Message:
 
     @property
     def name(self):
-        return NAMES[self.msg_id]
+        return protocol.name(self.msg_id)
 
     def fields(self):
-        return dict(zip(M.LAYOUTS[self.msg_id][2].split(), self.values))
+        return dict(zip(protocol.fields(self.msg_id), self.values))
 
     def __repr__(self):
         return "%s#%d%r" % (self.name, self.seq, self.values)
@@ -156,9 +154,9 @@ class SerialLink(Peer):
             if msg is None:
                 continue
             if reply_id is None and msg.values[2] != M.OK:
-                raise LinkError("%s refused: %s" % (NAMES[msg_id], RESULTS[msg.values[2]]))
+                raise LinkError("%s refused: %s" % (protocol.name(msg_id), protocol.RESULTS[msg.values[2]]))
             return msg
-        raise LinkError("no reply to %s after %d tries (link down?)" % (NAMES[msg_id], self.retries + 1))
+        raise LinkError("no reply to %s after %d tries (link down?)" % (protocol.name(msg_id), self.retries + 1))
 
     def close(self):
         self._running = False

@@ -29,13 +29,13 @@ def test_every_message_round_trips_with_extremes():
     extremes = {"B": (0, 255), "H": (0, 65535), "h": (-32768, 32767), "I": (0, 0xFFFFFFFF),
                 "i": (-(1 << 31), (1 << 31) - 1)}
     e = M.Encoder()
-    for msg_id in M.LAYOUTS:
-        fmt = M.LAYOUTS[msg_id][1]
+    for msg_id in M.FORMATS:
+        fmt = M.FORMATS[msg_id][1:]
         for k in (0, 1):
             values = tuple(extremes[c][k] for c in fmt)
             p, got = collector()
             p.feed(bytes(e.encode(msg_id, values)))
-            assert got and got[-1][0] == msg_id and got[-1][3] == values, M.LAYOUTS[msg_id][0]
+            assert got and got[-1][0] == msg_id and got[-1][3] == values, msg_id
 
 
 def test_chunking_does_not_change_the_result():

@@ -1,0 +1,41 @@
+# The protocol's names for people: message and field names per id, and the layout text each schema byte is the
+# CRC fold of. The board's common.messages carries only formats and schema bytes; tests recompute those from here.
+from common import frame
+from common import messages as M
+
+# id: (name, field names in wire order)
+NAMES = {
+    M.HEARTBEAT: ("HEARTBEAT", "uptime_ms mode status last_err"),
+    M.SET_SPEED: ("SET_SPEED", "left_crad_s right_crad_s ttl_ms"),
+    M.SET_GAINS: ("SET_GAINS", "side kp_e4 ki_e4 awc_e4"),
+    M.GET_GAINS: ("GET_GAINS", "side"),
+    M.GAINS: ("GAINS", "side kp_e4 ki_e4 awc_e4"),
+    M.SET_CONFIG: ("SET_CONFIG", "decode estimator ma_window loop_hz awc pll_bw_dr_s duty_limit deadzone"),
+    M.GET_CONFIG: ("GET_CONFIG", "reserved"),
+    M.CONFIG: ("CONFIG", "decode estimator ma_window loop_hz awc pll_bw_dr_s duty_limit deadzone"),
+    M.SET_DUTY: ("SET_DUTY", "left_duty right_duty ttl_ms"),
+    M.TELEMETRY: ("TELEMETRY",
+                  "t_ms sp_l_crad_s sp_r_crad_s w_l_crad_s w_r_crad_s count_l count_r duty_l duty_r mode flags"),
+    M.ACK: ("ACK", "acked_id acked_seq result"),
+    M.ERROR: ("ERROR", "code detail count"),
+    M.LINK_STATS: ("LINK_STATS", "frames crc_err cobs_err overflow bad_len unknown_id seq_gap uart_overrun"),
+    M.SET_MODE: ("SET_MODE", "mode clear_estop"),
+    M.ESTOP: ("ESTOP", "reason"),
+}
+RESULTS = ("OK", "BAD_ARG", "BAD_STATE", "UNSUPPORTED", "BUSY")
+
+
+def name(msg_id):
+    return NAMES[msg_id][0]
+
+
+def fields(msg_id):
+    return NAMES[msg_id][1].split()
+
+
+def schema_text(msg_id):
+    return "%s %s %s" % (NAMES[msg_id][0], M.FORMATS[msg_id][1:], NAMES[msg_id][1])
+
+
+def schema_byte(msg_id):
+    return frame.schema_byte(schema_text(msg_id))
