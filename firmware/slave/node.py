@@ -14,6 +14,12 @@ LINK_TIMEOUT_MS = 500
 TELEMETRY_MS = 20  # 50 Hz
 HEARTBEAT_MS = 50  # 20 Hz
 STATS_MS = 1000
+ERROR_MS = 500  # ERROR frames at most 2 Hz
+# ERROR codes
+ERR_STORE = 1  # a setting applied but could not be saved
+ERR_DEFAULTS = 2  # the settings file was missing or bad: running on defaults
+ERR_FAILSAFE = 3  # link lost: motors off
+ERR_MISSED_EDGES = 4  # the decoders counted impossible transitions (detail: how many more since the last report)
 DECEL_RAD_S2 = 200.0  # the stale-command ramp to zero
 SPEED_LIMIT_CRAD_S = 10000  # |SET_SPEED| above 100 rad/s is refused as a bad argument
 _ESTIMATORS = ("ma", "pll")
@@ -58,6 +64,11 @@ class SlaveNode:
         self.seq_gap = 0
         self.duplicates = 0
         self.last_err = 0
+        self.errors = 0
+        self._err_pending = ERR_DEFAULTS if self.flags & M.FLAG_CONFIG_DEFAULTS else 0
+        self._err_detail = 0
+        self._next_err = now
+        self._missed_seen = 0
         self._motors_off()
 
     # settings -------------------------------------------------------------------------------------------------
@@ -91,7 +102,16 @@ class SlaveNode:
         try:
             self.store.save(cfg, self.gains_e4)
         except OSError:
-            self.last_err = 1  # the setting applies now but did not persist
+            self._error(ERR_STORE, 0)  # the setting applies now but did not persist
+            return
+        self.flags &= ~M.FLAG_CONFIG_DEFAULTS  # a valid file exists now
+
+    def _error(self, code, detail):
+        """Report through HEARTBEAT.last_err at once and an ERROR frame (rate-limited) from poll()."""
+        self.last_err = code
+        self.errors += 1
+        self._err_pending = code
+        self._err_detail = detail
 
     # motors ---------------------------------------------------------------------------------------------------
 
@@ -253,8 +273,16 @@ class SlaveNode:
             self._next_hb = clock.ticks_add(now, HEARTBEAT_MS)
             self._send(M.HEARTBEAT, (clock.ticks_diff(now, self._t0) & 0x3FFFFFFF, self.mode, self.status(),
                                      self.last_err))
+        if self._err_pending and clock.ticks_diff(now, self._next_err) >= 0:
+            self._next_err = clock.ticks_add(now, ERROR_MS)
+            self._send(M.ERROR, (self._err_pending, self._err_detail & 0xFFFF, self.errors & 0xFFFF))
+            self._err_pending = 0
         if clock.ticks_diff(now, self._next_stats) >= 0:
             self._next_stats = clock.ticks_add(now, STATS_MS)
+            missed = self.loop.wheels[0].decoder.missed + self.loop.wheels[1].decoder.missed
+            if missed > self._missed_seen:
+                self._error(ERR_MISSED_EDGES, missed - self._missed_seen)
+                self._missed_seen = missed
             p = self.parser
             self._send(M.LINK_STATS, (p.frames & 0xFFFF, p.crc_err & 0xFFFF, p.cobs_err & 0xFFFF,
                                       p.overflow & 0xFFFF, (p.bad_len + p.bad_version) & 0xFFFF,
@@ -268,6 +296,7 @@ class SlaveNode:
             return
         if self.clock.ticks_diff(now, self._last_frame) >= LINK_TIMEOUT_MS:
             self._enter(M.FAILSAFE)
+            self._error(ERR_FAILSAFE, LINK_TIMEOUT_MS)
             return
         stale = self.clock.ticks_diff(now, self._cmd_deadline) >= 0
         if mode == M.BENCH:

@@ -138,7 +138,7 @@ def cmd_sim_serve(args):
     from sim.endpoint import PtyEndpoint
     from sim.slave_sim import SlaveSim
 
-    ep = PtyEndpoint(SlaveSim(link=True, seed=args.seed), realtime=True)
+    ep = PtyEndpoint(SlaveSim(link=True, seed=args.seed, store_path=args.store), realtime=True)
     print("simulated slave on %s (115200 baud, real time); Ctrl-C stops it" % ep.start(), flush=True)
     try:
         while ep._thread is not None and ep._thread.is_alive():
@@ -206,6 +206,7 @@ def build_parser():
 
     serve = sim.add_parser("serve", help="the simulated slave on a pty, for any serial program to open")
     serve.add_argument("--seed", type=int, default=0)
+    serve.add_argument("--store", metavar="PATH", help="the slave's settings file (default: a fresh temporary one)")
     serve.set_defaults(func=cmd_sim_serve)
 
     bench = sub.add_parser("bench", help="performance figures (simulator speed, encoder handler cost)")

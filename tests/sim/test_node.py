@@ -190,3 +190,17 @@ def test_telemetry_and_heartbeat_rates():
     assert names.count("LINK_STATS") >= 1
     assert h.peer.stats()["crc_err"] == 0 and h.peer.seq_gap == 0
     assert np.isfinite(h.sim.t_us)
+
+
+def test_errors_are_reported_and_rate_limited(tmp_path):
+    path = tmp_path / "slave.json"
+    path.write_text("garbage")
+    h = SimHost(store_path=str(path))
+    h.request(M.SET_MODE, (M.ARMED, 0))
+    h.run(1.5)  # silence: failsafe
+    errors = [m.values for m in h.peer.inbox if m.name == "ERROR"]
+    assert errors[0][0] == 2  # running on defaults
+    assert any(e[0] == 3 for e in errors)  # link lost
+    assert h.peer.latest[M.HEARTBEAT].values[3] == 3
+    times = [m.t_rx for m in h.peer.inbox if m.name == "ERROR"]
+    assert all(b - a >= 0.49 for a, b in zip(times, times[1:]))
