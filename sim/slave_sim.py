@@ -239,15 +239,20 @@ class SlaveSim:
             queued[(src >> 1) & 1] += -1 if src >= 4 else 1
         return [abs(self.ideal_counts[w] - queued[w] - self.loop.wheels[w].decoder.count) for w in range(2)]
 
-    def run(self, duration_s, setpoints, trace=None):
-        """setpoints(t_s) -> (left, right) rad/s, applied before each tick. Records one row per tick."""
+    def run(self, duration_s, setpoints=None, trace=None, duties=None):
+        """setpoints(t_s) -> (left, right) rad/s, or duties(t_s) -> (left, right) duty open loop, applied before
+        each tick. Records one row per tick."""
         trace = trace if trace is not None else Trace()
         wheels = self.loop.wheels
         end = self.t_us + duration_s * 1e6
         t0 = self.t_us
         while self.t_us < end:
-            sp = setpoints((self.t_us - t0) * 1e-6)
-            self.set_setpoints(sp[0], sp[1])
+            if duties is not None:
+                d = duties((self.t_us - t0) * 1e-6)
+                self.hold_duties(d[0], d[1])
+            elif setpoints is not None:
+                sp = setpoints((self.t_us - t0) * 1e-6)
+                self.set_setpoints(sp[0], sp[1])
             t = self.step()
             wl, wr = wheels
             trace.append((

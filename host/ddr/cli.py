@@ -122,6 +122,74 @@ def cmd_sim_encoders(args):
     return 0
 
 
+def cmd_sim_bench_motor(args):
+    from ddr import experiments, models
+    from sim.slave_sim import SlaveSim
+
+    levels, hold = experiments.PROFILES[args.experiment]()
+    motors = models.load_model(args.model) if args.model else None
+    try:
+        sim = SlaveSim(motors=motors, seed=args.seed, noise_rad_s=args.noise)
+    except ValueError as exc:
+        raise DdrError("bad motor model: %s" % exc) from None
+    sides = {"l": (1, 0), "r": (0, 1), "both": (1, 1)}[args.side]
+
+    end = experiments.duration(levels, hold)
+
+    def duties(t):
+        u = experiments.duty_at(levels, hold, t)
+        return (u * sides[0], u * sides[1])
+
+    trace = sim.run(end, duties=duties)
+    try:
+        trace.write_csv(args.out)
+    except OSError as exc:
+        raise DdrError("cannot write %s: %s" % (args.out, exc.strerror)) from None
+    print("wrote %s: %s experiment, %d rows, %.1f s, side %s" % (args.out, args.experiment, trace.n, end, args.side))
+    return 0
+
+
+def cmd_sysid(args):
+    from ddr import hwmodel, models, sysid
+
+    sides = ("l", "r") if args.side == "both" else (args.side,)
+    result = sysid.identify(args.files, sides, args.order, args.window, args.cpr)
+    doc = sysid.model_json(result)
+    if args.out:
+        if len(sides) < 2:
+            raise DdrError("--out needs both sides (--side both): a model file holds l and r")
+        models.save_json(args.out, doc)
+    if args.plot:
+        from ddr import plot
+
+        plot.sysid_report(result, args.plot, hwmodel.simulate)
+    if args.json:
+        out = {"model": doc, "sides": {}}
+        for side, res in result["sides"].items():
+            out["sides"][side] = {"fit_percent": res["fits"], "cross_validation": res["cross_validation"],
+                                  "ma_noise_rad_s": res["ma_noise_rad_s"], "coupling_rad_s": res["coupling_rad_s"],
+                                  "steps_found": len(res["steps"])}
+        print(to_json(out))
+        return 0
+    for side, res in result["sides"].items():
+        m = res["model"]
+        extra = " zeta %.3g wn %.3g" % (m["zeta"], m["wn"]) if m["order"] == 2 else ""
+        print("side %s: order %d, K %.5g rad/s per duty, tau %.4g s%s, dead-zone %.1f duty, bound %.2f rad/s" % (
+            side, m["order"], m["K"], m["tau_s"], extra, m["deadzone_duty"], m["omega_max_rad_s"]))
+        for name, fit in zip(result["datasets"], res["fits"]):
+            print("  fit %.1f %% on %s" % (fit, name))
+        if res["cross_validation"]:
+            print("  cross-validation (row: model from, column: tested on): %s" % res["cross_validation"])
+        if res["ma_noise_rad_s"]:
+            print("  speed noise by moving-average window: " + ", ".join(
+                "n=%d %.3f rad/s" % kv for kv in sorted(res["ma_noise_rad_s"].items())))
+        if res["coupling_rad_s"] is not None:
+            print("  coupling: up to %.3f rad/s while only the other wheel is driven" % res["coupling_rad_s"])
+    if args.out:
+        print("wrote " + args.out)
+    return 0
+
+
 def cmd_sim_faults(args):
     from ddr import faults
 
@@ -199,6 +267,15 @@ def build_parser():
     enc.add_argument("--json", action="store_true")
     enc.set_defaults(func=cmd_sim_encoders)
 
+    bm = sim.add_parser("bench-motor", help="an open-loop bench experiment on the simulated motors, to CSV")
+    bm.add_argument("experiment", choices=("step", "staircase"))
+    bm.add_argument("--out", required=True, metavar="CSV")
+    bm.add_argument("--side", choices=("l", "r", "both"), default="both", help="which motors are driven")
+    bm.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (default: the placeholders)")
+    bm.add_argument("--noise", type=float, default=0.02, help="process noise, rad/s per tick (default 0.02)")
+    bm.add_argument("--seed", type=int, default=0)
+    bm.set_defaults(func=cmd_sim_bench_motor)
+
     flt = sim.add_parser("faults", help="fault campaign on the simulated slave's command link")
     flt.add_argument("--seed", type=int, default=0)
     flt.add_argument("--json", action="store_true")
@@ -208,6 +285,18 @@ def build_parser():
     serve.add_argument("--seed", type=int, default=0)
     serve.add_argument("--store", metavar="PATH", help="the slave's settings file (default: a fresh temporary one)")
     serve.set_defaults(func=cmd_sim_serve)
+
+    si = sub.add_parser("sysid", help="identify each motor as a Hammerstein-Wiener model from bench CSV logs")
+    si.add_argument("files", nargs="+", metavar="FILE.csv")
+    si.add_argument("--side", choices=("l", "r", "both"), default="both")
+    si.add_argument("--order", choices=("1", "2", "auto"), default="auto")
+    si.add_argument("--window", type=int, default=0,
+                    help="moving-average window the logged speed went through, ticks (0: use it as it is)")
+    si.add_argument("--cpr", type=int, default=390, help="counts per revolution in the logs (x1 decoding: 390)")
+    si.add_argument("--json", action="store_true")
+    si.add_argument("--plot", metavar="PNG")
+    si.add_argument("--out", metavar="MODEL.json")
+    si.set_defaults(func=cmd_sysid)
 
     bench = sub.add_parser("bench", help="performance figures (simulator speed, encoder handler cost)")
     bench.add_argument("--json", action="store_true")

@@ -25,3 +25,41 @@ def velocity_comparison(runs, path, title):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def sysid_report(result, path, simulate):
+    """Measured against simulated speed for every dataset and side, and the static curves."""
+    sides = list(result["sides"])
+    n = max(len(res["records"]) for res in result["sides"].values())
+    fig, axes = plt.subplots(n + 1, len(sides), figsize=(6 * len(sides), 2.6 * (n + 1)), squeeze=False)
+    for j, side in enumerate(sides):
+        res = result["sides"][side]
+        m = res["model"]
+        for i, rec in enumerate(res["records"]):
+            ax = axes[i][j]
+            ax.plot(rec.t, rec.omega[side], lw=0.8, label="logged")
+            ax.plot(rec.t, simulate(m, rec.duty[side], rec.dt, result["window"]), lw=0.8,
+                    label="model (fit %.1f %%)" % res["fits"][i])
+            ax.set_title("%s, side %s" % (rec.name.split("/")[-1], side), fontsize=9)
+            ax.set_ylabel("rad/s")
+            ax.legend(fontsize=7)
+            ax.grid(alpha=0.3)
+        ax = axes[n][j]
+        pts = res["static"]["points"]
+        if pts:
+            u = [p[0] for p in pts]
+            ax.plot(u, [p[1] for p in pts], ".", ms=4, label="plateaus")
+        import numpy as np
+
+        uu = np.linspace(-1023, 1023, 400)
+        from ddr.hwmodel import static_speed
+
+        ax.plot(uu, static_speed(m, uu), lw=1, label="K %.4g, dead-zone %.0f, bound %.1f" % (
+            m["K"], m["deadzone_duty"], m["omega_max_rad_s"]))
+        ax.set_xlabel("duty")
+        ax.set_ylabel("steady rad/s")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
