@@ -64,7 +64,13 @@ def _sim_config(args):
 def cmd_sim_run(args):
     from ddr import simrun
 
-    result, trace = simrun.run(args.scenario, args.awc, args.target, args.seed, _sim_config(args))
+    from ddr import models
+
+    cfg = _sim_config(args)
+    motors = models.load_model(args.model) if args.model else None
+    if args.gains:
+        cfg.update(models.load_gains(args.gains))
+    result, trace = simrun.run(args.scenario, args.awc, args.target, args.seed, cfg, motors)
     if args.csv:
         try:
             trace.write_csv(args.csv)
@@ -167,7 +173,7 @@ def cmd_sysid(args):
         out = {"model": doc, "sides": {}}
         for side, res in result["sides"].items():
             out["sides"][side] = {"fit_percent": res["fits"], "cross_validation": res["cross_validation"],
-                                  "ma_noise_rad_s": res["ma_noise_rad_s"], "coupling_rad_s": res["coupling_rad_s"],
+                                  "ma_noise_rad_s": res["ma_noise_rad_s"], "coupling_fraction": res["coupling_fraction"],
                                   "steps_found": len(res["steps"])}
         print(to_json(out))
         return 0
@@ -183,8 +189,58 @@ def cmd_sysid(args):
         if res["ma_noise_rad_s"]:
             print("  speed noise by moving-average window: " + ", ".join(
                 "n=%d %.3f rad/s" % kv for kv in sorted(res["ma_noise_rad_s"].items())))
-        if res["coupling_rad_s"] is not None:
-            print("  coupling: up to %.3f rad/s while only the other wheel is driven" % res["coupling_rad_s"])
+        if res["coupling_fraction"] is not None:
+            print("  coupling: %.4f of the other wheel's speed while only the other wheel is driven"
+                  % res["coupling_fraction"])
+    if args.out:
+        print("wrote " + args.out)
+    return 0
+
+
+def cmd_tune(args):
+    from ddr import models, tune
+
+    motors = models.load_model(args.model)
+    if (args.zeta is not None or args.wn is not None) and (args.settling is not None or args.overshoot is not None):
+        raise DdrError("give either --zeta/--wn or --settling/--overshoot, not both")
+    kw = {"do_optimize": args.optimize, "settling": args.settling, "overshoot": args.overshoot}
+    if args.zeta is not None:
+        kw["zeta"] = args.zeta
+    if args.wn is not None:
+        kw["wn"] = args.wn
+    gains = tune.tune(motors, **kw)
+    gains["model"] = args.model
+    if args.out:
+        models.save_json(args.out, gains)
+    if args.plot:
+        import numpy as np
+
+        from ddr import plot
+        from slave.pi import AWC_CLAMP, AWC_NONE, AWC_STATIC
+
+        m = motors["l"]
+        g = gains["l"]
+        sim = tune.LoopSim(m)
+        target = 0.9 * m["omega_max_rad_s"]
+        curves = []
+        for label, awc in (("none", AWC_NONE), ("clamp", AWC_CLAMP), ("static", AWC_STATIC)):
+            t, w, u = sim.run(g["kp"], g["ki"], awc, g["awc_gain"], lambda s: target, 1.2)
+            curves.append((label, t, w, u, np.full(t.size, target)))
+        plot.tune_report(curves, args.plot, "tuned gains on the model, left wheel: step to 0.9 x bound")
+    if args.json:
+        print(to_json(gains))
+        return 0
+    for side in ("l", "r"):
+        g = gains[side]
+        d = g["design"]
+        print("side %s: kp %.4g duty per rad/s, ki %.4g duty per rad, awc_gain %.4g /s  (SET_GAINS %d %d %d)" % (
+            side, g["kp"], g["ki"], g["awc_gain"], g["kp_e4"], g["ki_e4"], g["awc_e4"]))
+        print("  on the model, step to 0.9 x bound: overshoot %.2f %% and IAE %.3g with static AWC; "
+              "%.2f %% and %.3g without" % (d["step_0.9_overshoot_percent"], d["step_0.9_iae"],
+                                           d["no_awc_overshoot_percent"], d["no_awc_iae"]))
+    p = gains["position"]
+    print("position loop (starting values): k_rho %.3g, k_alpha %.3g, k_beta %.3g (v_max %.3g m/s)" % (
+        p["k_rho"], p["k_alpha"], p["k_beta"], p["v_max_m_s"]))
     if args.out:
         print("wrote " + args.out)
     return 0
@@ -248,6 +304,8 @@ def build_parser():
     run.add_argument("--ki", type=float, help="PI integral gain, duty per rad (both wheels)")
     run.add_argument("--awc-gain", type=float, help="static AWC gain, 1/s (both wheels)")
     run.add_argument("--no-hint", action="store_true", help="always read the direction from the channels")
+    run.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (from ddr sysid)")
+    run.add_argument("--gains", metavar="GAINS.json", help="PI and AWC gains (from ddr tune)")
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--csv", metavar="PATH", help="write the trace as telemetry CSV")
@@ -297,6 +355,18 @@ def build_parser():
     si.add_argument("--plot", metavar="PNG")
     si.add_argument("--out", metavar="MODEL.json")
     si.set_defaults(func=cmd_sysid)
+
+    tu = sub.add_parser("tune", help="PI, anti-windup and position-loop gains from a motor model")
+    tu.add_argument("model", metavar="MODEL.json")
+    tu.add_argument("--zeta", type=float, help="closed-loop damping (default 0.9)")
+    tu.add_argument("--wn", type=float, help="closed-loop natural frequency, rad/s (default 2 / tau)")
+    tu.add_argument("--settling", type=float, help="2 %% settling time, s (with --overshoot)")
+    tu.add_argument("--overshoot", type=float, help="overshoot, percent (with --settling)")
+    tu.add_argument("--optimize", action="store_true", help="refine kp, ki on the nonlinear model")
+    tu.add_argument("--json", action="store_true")
+    tu.add_argument("--plot", metavar="PNG")
+    tu.add_argument("--out", metavar="GAINS.json")
+    tu.set_defaults(func=cmd_tune)
 
     bench = sub.add_parser("bench", help="performance figures (simulator speed, encoder handler cost)")
     bench.add_argument("--json", action="store_true")

@@ -63,3 +63,22 @@ def sysid_report(result, path, simulate):
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def tune_report(curves, path, title):
+    """curves: list of (label, t, speed, duty, setpoint) for one wheel."""
+    fig, (ax_w, ax_u) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    for label, t, w, u, sp in curves:
+        ax_w.plot(t, w, lw=1.2, label=label)
+        ax_u.plot(t, u, lw=1, label=label)
+    ax_w.plot(curves[0][1], curves[0][4], "k--", lw=1, label="setpoint")
+    ax_w.set_ylabel("wheel speed, rad/s")
+    ax_w.legend(fontsize=8)
+    ax_w.grid(alpha=0.3)
+    ax_u.set_ylabel("duty")
+    ax_u.set_xlabel("time, s")
+    ax_u.grid(alpha=0.3)
+    ax_w.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

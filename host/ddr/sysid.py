@@ -243,13 +243,19 @@ def ma_noise(records, side, cpr, windows=(1, 2, 5, 10)):
 
 
 def coupling(records, side):
-    """From runs where only the other wheel is driven: the largest speed this wheel shows (rad/s)."""
+    """From runs where only the other wheel is driven: this wheel's steady speed as a fraction of the other's,
+    averaged over the other's plateaus (0 = no coupling; the noise floor shows as a few 0.001)."""
     other = "r" if side == "l" else "l"
-    shown = []
+    ratios = []
     for r in records:
-        if np.all(r.duty[side] == 0) and np.any(r.duty[other] != 0):
-            shown.append(float(np.max(np.abs(r.omega[side]))))
-    return max(shown) if shown else None
+        if not (np.all(r.duty[side] == 0) and np.any(r.duty[other] != 0)):
+            continue
+        for u, w_other, a, b in plateaus(r, other):
+            if u == 0 or abs(w_other) < 1.0:
+                continue
+            half = a + (b - a) // 2
+            ratios.append(float(np.mean(r.omega[side][half:b + 1])) / w_other)
+    return float(np.mean(ratios)) if ratios else None
 
 
 def identify(paths, sides=("l", "r"), order="auto", window=0, cpr=390):
@@ -262,7 +268,7 @@ def identify(paths, sides=("l", "r"), order="auto", window=0, cpr=390):
         res = identify_side(driven, side, order, window)
         res["cross_validation"] = cross_validate(driven, side, order, window)
         res["ma_noise_rad_s"] = ma_noise(driven, side, cpr)
-        res["coupling_rad_s"] = coupling(records, side)
+        res["coupling_fraction"] = coupling(records, side)
         res["records"] = driven
         result["sides"][side] = res
     return result

@@ -1,0 +1,169 @@
+# `ddr tune`: a motor model to PI, anti-windup and position-loop gains, checked on the nonlinear model.
+#
+# 1. Second-order theory on K/(tau s + 1): kp = (2 zeta wn tau - 1)/K, ki = wn^2 tau / K (from --zeta/--wn, or from
+#    --settling/--overshoot). 2. --optimize: Nelder-Mead over (kp, ki) on the nonlinear model in closed loop (duty
+#    saturation, dead-zone, speed bound, x1 count quantisation, the firmware's own PI and moving average), cost =
+#    IAE of a saturating and an unsaturated step + a penalty on overshoot beyond 2 %. 3. The AWC gain by a sweep on
+#    the saturating step and the windup scenario. 4. Position-loop starting gains from the wheel-speed bound.
+import math
+
+import numpy as np
+from scipy import optimize
+
+from ddr import hwmodel
+from ddr.errors import DdrError
+from slave.pi import AWC_NONE, AWC_STATIC, PI
+from slave.speed import MovingAverage
+
+WHEEL_RADIUS_M = 0.0325
+WHEEL_BASE_M = 0.150
+LOOP_HZ = 100
+CPR = 390  # x1 decoding
+WINDOW = 2  # the firmware's moving average
+
+
+def zeta_from_overshoot(percent):
+    if not 0 < percent < 100:
+        raise DdrError("--overshoot must be between 0 and 100 percent")
+    lm = math.log(percent / 100.0)
+    return -lm / math.sqrt(math.pi ** 2 + lm * lm)
+
+
+def pole_placement(K, tau, zeta, wn):
+    """PI for K/(tau s + 1) placing the closed-loop poles at s^2 + 2 zeta wn s + wn^2."""
+    kp = (2.0 * zeta * wn * tau - 1.0) / K
+    if kp <= 0:
+        raise DdrError("wn %.3g rad/s is too slow for this motor: pole placement needs wn > %.3g rad/s" % (
+            wn, 1.0 / (2.0 * zeta * tau)))
+    return kp, wn * wn * tau / K
+
+
+class LoopSim:
+    """The velocity loop on the model, tick by tick, with the firmware's PI and estimator."""
+
+    def __init__(self, model, loop_hz=LOOP_HZ, window=WINDOW, cpr=CPR):
+        self.m = model
+        self.dt = 1.0 / loop_hz
+        self.window = window
+        self.cpr = cpr
+        b, a = hwmodel.linear_block(model, self.dt)
+        self.b, self.a = b, a
+
+    def run(self, kp, ki, awc, awc_gain, setpoint, seconds):
+        m = self.m
+        pi = PI(kp, ki, awc, awc_gain)
+        est = MovingAverage(self.cpr, self.window)
+        n = int(round(seconds / self.dt))
+        b, a = self.b, self.a
+        order = len(a) - 1
+        uh = [0.0] * (order + 1)  # dead-zoned inputs, newest first
+        yh = [0.0] * (order + 1)  # linear-block outputs, newest first
+        theta = 0.0
+        rad_per_count = 2.0 * math.pi / self.cpr
+        w_true = np.zeros(n)
+        duty = np.zeros(n)
+        dt_us = int(round(self.dt * 1e6))
+        wmax = m["omega_max_rad_s"]
+        d = m["deadzone_duty"]
+        u = 0.0
+        for k in range(n):
+            # plant over one tick under the duty chosen last tick
+            ud = u - d if u > d else (u + d if u < -d else 0.0)
+            uh = [ud] + uh[:-1]
+            y = (sum(b[i] * uh[i] for i in range(len(b))) - sum(a[i] * yh[i - 1] for i in range(1, len(a)))) / a[0]
+            yh = [y] + yh[:-1]
+            w = wmax if y > wmax else (-wmax if y < -wmax else y)
+            theta += w * self.dt
+            w_true[k] = w
+            speed = est.update(int(math.floor(theta / rad_per_count)), dt_us)
+            u = pi.update(setpoint(k * self.dt), speed, self.dt)
+            duty[k] = u
+        return np.arange(1, n + 1) * self.dt, w_true, duty
+
+
+def step_metrics(t, w, target):
+    e = np.abs(target - w)
+    over = max(0.0, float((w - target).max()) / target * 100.0)
+    return float(e.sum() * (t[1] - t[0])), over
+
+
+def design_cost(sim, kp, ki, awc_gain, wmax):
+    cost = 0.0
+    worst = 0.0
+    for frac, weight in ((0.9, 1.0), (0.3, 0.5)):
+        target = frac * wmax
+        t, w, _ = sim.run(kp, ki, AWC_STATIC, awc_gain, lambda s: target, 1.2)
+        iae, over = step_metrics(t, w, target)
+        cost += weight * iae
+        worst = max(worst, over)
+    return cost + 10.0 * max(0.0, worst - 2.0) ** 2, worst
+
+
+def windup_iae(sim, kp, ki, awc, awc_gain, wmax):
+    high, low = 1.3 * wmax, 0.5 * wmax
+    t, w, _ = sim.run(kp, ki, awc, awc_gain, lambda s: high if s < 1.0 else low, 2.0)
+    sp = np.where(t < 1.0, high, low)
+    return float(np.abs(sp - w)[t >= 1.0].sum() * (t[1] - t[0]))
+
+
+def tune_side(model, zeta=0.9, wn=None, settling=None, overshoot=None, do_optimize=False):
+    if model["order"] not in (1, 2):
+        raise DdrError("model order must be 1 or 2")
+    K, tau = model["K"], model["tau_s"]
+    if settling is not None or overshoot is not None:
+        if settling is None or overshoot is None:
+            raise DdrError("give --settling and --overshoot together")
+        zeta = zeta_from_overshoot(overshoot)
+        wn = 4.0 / (zeta * settling)
+    if wn is None:
+        wn = 2.0 / tau  # twice as fast as the open loop
+    kp, ki = pole_placement(K, tau, zeta, wn)
+    sim = LoopSim(model)
+    wmax = model["omega_max_rad_s"]
+    theory = {"kp": kp, "ki": ki}
+    awc_gain = 2.0 * ki / kp
+    if do_optimize:
+        def cost(x):
+            return design_cost(sim, math.exp(x[0]), math.exp(x[1]), awc_gain, wmax)[0]
+
+        sol = optimize.minimize(cost, [math.log(kp), math.log(ki)], method="Nelder-Mead",
+                                options={"xatol": 1e-3, "fatol": 1e-4, "maxiter": 200})
+        kp, ki = math.exp(sol.x[0]), math.exp(sol.x[1])
+    # the AWC gain: sweep, on the saturating step and windup recovery together
+    sweep = []
+    for g in np.geomspace(2.0, 100.0, 15):
+        c, over = design_cost(sim, kp, ki, float(g), wmax)
+        sweep.append((float(g), c + windup_iae(sim, kp, ki, AWC_STATIC, float(g), wmax), over))
+    awc_gain = min(sweep, key=lambda r: r[1])[0]
+    step_c, step_over = design_cost(sim, kp, ki, awc_gain, wmax)
+    t, w, _ = sim.run(kp, ki, AWC_NONE, 0.0, lambda s: 0.9 * wmax, 1.2)
+    none_iae, none_over = step_metrics(t, w, 0.9 * wmax)
+    t, w, _ = sim.run(kp, ki, AWC_STATIC, awc_gain, lambda s: 0.9 * wmax, 1.2)
+    st_iae, st_over = step_metrics(t, w, 0.9 * wmax)
+    return {
+        "kp": round(kp, 4), "ki": round(ki, 4), "awc_gain": round(awc_gain, 4),
+        "design": {"zeta": zeta, "wn": wn, "theory": theory, "optimized": do_optimize,
+                   "step_0.9_overshoot_percent": st_over, "step_0.9_iae": st_iae,
+                   "no_awc_overshoot_percent": none_over, "no_awc_iae": none_iae,
+                   "awc_sweep": [(round(g, 3), round(c, 4)) for g, c, _ in sweep]},
+    }
+
+
+def position_gains(models):
+    """Starting gains for the master's position loop from the slower wheel's speed bound (the master's issue
+    refines them): the polar law's kp_rho, k_alpha, k_beta satisfy k_rho > 0, k_beta < 0, k_alpha > k_rho."""
+    wmax = min(m["omega_max_rad_s"] for m in models.values())
+    v_max = WHEEL_RADIUS_M * wmax
+    k_rho = min(3.0, max(0.5, v_max / 0.3))  # saturate at 0.3 m of error
+    return {"v_max_m_s": round(v_max, 4), "k_rho": round(k_rho, 3), "k_alpha": round(8.0 / 3.0 * k_rho, 3),
+            "k_beta": round(-0.5 * k_rho, 3), "wheel_radius_m": WHEEL_RADIUS_M, "wheel_base_m": WHEEL_BASE_M}
+
+
+def tune(models, **kw):
+    out = {"version": 1}
+    for side in ("l", "r"):
+        out[side] = tune_side(models[side], **kw)
+        g = out[side]
+        g["kp_e4"], g["ki_e4"], g["awc_e4"] = (int(round(g[k] * 1e4)) for k in ("kp", "ki", "awc_gain"))
+    out["position"] = position_gains(models)
+    return out
