@@ -122,10 +122,15 @@ class SerialLink(Peer):
         except (serial.SerialException, OSError) as exc:
             raise LinkError("write failed: %s" % exc) from None
 
-    def wait_for(self, pred, timeout_s):
-        """The first message arriving from now on that satisfies pred, or None after timeout_s."""
+    def wait_for(self, pred, timeout_s, past=False):
+        """The first message arriving from now on that satisfies pred (with past=True, the newest one already
+        received counts too), or None after timeout_s."""
         deadline = time.monotonic() + timeout_s
         with self._cond:
+            if past:
+                for msg in reversed(self.inbox):
+                    if pred(msg):
+                        return msg
             seen = self.received
             while True:
                 fresh = list(self.inbox)[-(self.received - seen):] if self.received > seen else []

@@ -17,8 +17,11 @@ def robot(tmp_path):
     ep.close()
 
 
-def telemetry_after(link, ep, t_ms):
-    msg = link.wait_for(lambda m: m.msg_id == M.TELEMETRY and m.values[0] >= t_ms, 5.0)
+def telemetry_now(link, ep):
+    """The telemetry the simulated slave sent last (its clock has stopped: advance() returned), once the reader
+    thread has caught up with the pty."""
+    t_ms = ep.sim.t_us / 1000.0 - 25.0  # TELEMETRY goes out every 20 ms
+    msg = link.wait_for(lambda m: m.msg_id == M.TELEMETRY and m.values[0] >= t_ms, 10.0, past=True)
     assert msg is not None, "no telemetry from the simulated slave"
     return msg.fields()
 
@@ -35,13 +38,13 @@ def test_gains_commands_telemetry_and_failsafe_over_a_pty(robot):
     for _ in range(4):  # 20 rad/s, refreshed every 100 ms as a master would
         link.send(M.SET_SPEED, (2000, -2000, 300))
         ep.advance(0.1)
-    tlm = telemetry_after(link, ep, 0)
+    tlm = telemetry_now(link, ep)
     assert tlm["mode"] == M.ARMED
     assert tlm["w_l_crad_s"] > 1500 and tlm["w_r_crad_s"] < -1500
     assert tlm["duty_l"] > 0 > tlm["duty_r"]
 
     ep.advance(1.0)  # the host falls silent
-    tlm = link.latest[M.TELEMETRY].fields()
+    tlm = telemetry_now(link, ep)
     assert tlm["mode"] == M.FAILSAFE
     assert tlm["duty_l"] == 0 and tlm["duty_r"] == 0
     assert tlm["flags"] & M.FLAG_LINK_LOST
