@@ -13,7 +13,8 @@ _KNOWN_FLAGS = FLAG_ACK_REQ
 HEADER = 4
 MAX_PAYLOAD = 32
 MAX_BODY = HEADER + MAX_PAYLOAD + 2
-MAX_WIRE = MAX_BODY + MAX_BODY // 254 + 3  # COBS adds one byte per 254, plus the two delimiters
+MAX_WIRE = MAX_BODY + 3  # COBS adds one byte (bodies are shorter than 254), plus the two delimiters
+_MAX_COBS = MAX_BODY + 1  # the most bytes a valid frame has between its delimiters
 
 
 def _table():
@@ -95,7 +96,7 @@ class Parser:
         self.on_frame = on_frame
         self._schemas = schemas  # bytes/bytearray of 256: schema byte per msg_id
         self._sizes = sizes  # bytes/bytearray of 256: payload length per msg_id, 255 = unknown id
-        self._acc = bytearray(MAX_WIRE)  # COBS bytes of the frame being received
+        self._acc = bytearray(_MAX_COBS)  # COBS bytes of the frame being received: decodes to MAX_BODY at most
         self._n = 0
         self._skip = False  # overflowed: discard until the next delimiter
         self._body = bytearray(MAX_BODY + 1)
@@ -130,7 +131,10 @@ class Parser:
             if j < 0:
                 return
             if self._n and not self._skip:
-                self._frame()
+                try:
+                    self._frame()
+                except Exception:  # a parser bug must never stop the caller: count it as a bad frame
+                    self.cobs_err += 1
             self._n = 0
             self._skip = False
             i = j + 1

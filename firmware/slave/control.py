@@ -5,7 +5,9 @@ TWO_PI = 2.0 * math.pi
 
 
 class Wheel:
-    """One wheel's loop. `sign` maps encoder counts to forward-positive wheel angle (+1 or -1)."""
+    """One wheel's loop. `sign` (+1 or -1) is the encoder's polarity against the motor's forward: set it so that a
+    positive duty gives positive counts (the motor's own direction is Motor(invert=)); a wrong sign is positive
+    feedback."""
 
     def __init__(self, decoder, estimator, pi, motor, sign=1, hint_on=6.0, hint_off=4.0, use_hint=True):
         self.decoder = decoder

@@ -20,6 +20,7 @@ ERR_STORE = 1  # a setting applied but could not be saved
 ERR_DEFAULTS = 2  # the settings file was missing or bad: running on defaults
 ERR_FAILSAFE = 3  # link lost: motors off
 ERR_MISSED_EDGES = 4  # the decoders counted impossible transitions (detail: how many more since the last report)
+ERR_CRASH = 5  # the main loop caught an exception: motors off
 DECEL_RAD_S2 = 200.0  # the stale-command ramp to zero
 SPEED_LIMIT_CRAD_S = 10000  # |SET_SPEED| above 100 rad/s is refused as a bad argument
 _ESTIMATORS = ("ma", "pll")
@@ -61,6 +62,10 @@ class SlaveNode:
         self._next_stats = now
         self._peer_seq = -1
         self._peer_id = -1
+        self._speed_seq = -1  # seq of the last command applied; -1: none since the last mode change
+        self._last_result = None
+        self.stale_dropped = 0
+        self.crashes = 0
         self.seq_gap = 0
         self.duplicates = 0
         self.last_err = 0
@@ -84,7 +89,7 @@ class SlaveNode:
             cfg["gains_" + side] = gains_from_e4(e4)
         try:
             config_mod.merged(cfg)
-        except ValueError:
+        except (ValueError, TypeError, KeyError):  # a valid checksum over values of the wrong kind
             self.flags |= M.FLAG_CONFIG_DEFAULTS
             cfg = {"gains_l": config_mod.DEFAULTS["gains_l"], "gains_r": config_mod.DEFAULTS["gains_r"]}
             for side in ("l", "r"):
@@ -128,6 +133,7 @@ class SlaveNode:
     def _enter(self, mode):
         self.mode = mode
         self._motors_off()
+        self._speed_seq = -1  # a new sender (a rebooted master) starts its sequence anywhere
         if mode == M.ARMED:
             for wheel in self.loop.wheels:
                 wheel.enabled = True
@@ -149,11 +155,23 @@ class SlaveNode:
         self._peer_id = msg_id
         if duplicate:
             self.duplicates += 1
-            if flags & frame.FLAG_ACK_REQ:
-                self._ack(msg_id, seq, M.OK)  # re-acknowledged, not re-applied
+            if flags & frame.FLAG_ACK_REQ and self._last_result is not None:
+                self._ack(msg_id, seq, self._last_result)  # re-acknowledged as before, not re-applied
             return
         self._last_frame = now  # only a new valid frame keeps the link alive
+        if msg_id == M.SET_SPEED or msg_id == M.SET_DUTY:
+            # a command older than the last one applied (reordered or replayed) is dropped, never applied
+            if self._speed_seq >= 0 and not 0 < ((seq - self._speed_seq) & 0xFF) < 128:
+                self.stale_dropped += 1
+                self._last_result = None
+                return
+        if msg_id == M.SET_MODE and not flags & frame.FLAG_ACK_REQ:
+            self._last_result = None  # a mode change must be acknowledged: refused unheard
+            return
         result = self._handle(msg_id, M.unpack(msg_id, body), now)
+        if result == M.OK and (msg_id == M.SET_SPEED or msg_id == M.SET_DUTY):
+            self._speed_seq = seq
+        self._last_result = result
         if flags & frame.FLAG_ACK_REQ and result is not None:
             self._ack(msg_id, seq, result)
 
@@ -232,7 +250,7 @@ class SlaveNode:
     def _config_values(self):
         c = config_mod.merged(self.overrides)
         return (c["decode"], _ESTIMATORS.index(c["estimator"]), c["ma_window"], c["loop_hz"], _AWCS.index(c["awc"]),
-                int(c["pll_bandwidth"] * 10), c["duty_limit"], c["deadzone_comp"])
+                int(round(c["pll_bandwidth"] * 10)), c["duty_limit"], c["deadzone_comp"])
 
     def _set_config(self, v):
         if self.mode != M.DISARMED:
@@ -256,7 +274,20 @@ class SlaveNode:
     # the main-loop step ---------------------------------------------------------------------------------------
 
     def poll(self):
-        """One pass of the slave's main loop: read the UART, keep the watchdog, tick the loop when due, report."""
+        """One pass of the slave's main loop. Never raises: an exception anywhere stops the motors (FAILSAFE) and
+        is counted, so a bug cannot leave a wheel driven by a dead loop."""
+        try:
+            return self._poll()
+        except Exception:
+            self.crashes += 1
+            for wheel in self.loop.wheels:
+                wheel.enabled = False
+                wheel.motor.coast()
+            self.mode = M.FAILSAFE
+            self.last_err = ERR_CRASH
+            return True
+
+    def _poll(self):
         clock = self.clock
         n = self.uart.readinto(self._rx)
         if n:

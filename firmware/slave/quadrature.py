@@ -60,21 +60,20 @@ class QuadratureDecoder:
 
     def set_hint(self, hint):
         """Called by the control tick, never by a handler."""
-        if hint == 0 and self.hint != 0:
-            self.hint = 0
-            self.resync()
-        else:
-            self.hint = hint
+        self.hint = hint
 
-    # The handlers: with a hint, one step in its direction and nothing read; without, both channels in one read.
+    # The handlers: with a hint, one step in its direction; without, the step from both channels in one read.
+    # x4 and x2 keep their channel state current under the hint too, so that callbacks still queued when it is
+    # released compare against the state their predecessors saw (x1 keeps no state).
 
     def _edge_x4(self, pin):
+        v = self._port[self._addr]
+        s = (2 if v & self._mask_a else 0) | (1 if v & self._mask_b else 0)
         d = self.hint
         if d:
             self.count += d
+            self._state = s
             return
-        v = self._port[self._addr]
-        s = (2 if v & self._mask_a else 0) | (1 if v & self._mask_b else 0)
         d = _STEP[(self._state << 2) | s]
         self._state = s
         if d == _IMPOSSIBLE:
@@ -83,12 +82,13 @@ class QuadratureDecoder:
             self.count += d - 1
 
     def _edge_x2(self, pin):
+        v = self._port[self._addr]
+        a = 1 if v & self._mask_a else 0
         d = self.hint
         if d:
             self.count += d
+            self._a = a
             return
-        v = self._port[self._addr]
-        a = 1 if v & self._mask_a else 0
         if a == self._a:  # A did not change since the last callback: an edge was lost or read late
             self.missed += 1
             return

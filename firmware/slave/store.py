@@ -56,7 +56,7 @@ class Store:
             if not isinstance(body["config"], dict):
                 return None, False
             return body, True
-        except (OSError, ValueError, KeyError, TypeError, AttributeError, IndexError):
+        except Exception:  # whatever is wrong with the file (even nesting deep enough to exhaust the stack)
             return None, False
 
     def save(self, config, gains_e4):

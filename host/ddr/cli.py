@@ -8,6 +8,37 @@ from ddr.errors import DdrError
 AWC_CHOICES = ("none", "clamp", "static")
 
 
+def _number(kind, low=None, strict=False):
+    """An argparse type: a finite number of `kind`, above `low` (strictly with strict=True)."""
+    def parse(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError("not a number: %r" % text) from None
+        if v != v or v in (float("inf"), float("-inf")):
+            raise argparse.ArgumentTypeError("must be finite: %r" % text)
+        if low is not None and (v <= low if strict else v < low):
+            raise argparse.ArgumentTypeError("must be %s %s: %r" % (">" if strict else ">=", low, text))
+        return v
+
+    return parse
+
+
+POSITIVE = _number(float, 0.0, strict=True)
+NONNEG = _number(float, 0.0)
+FINITE = _number(float)
+SEED = _number(int, 0)
+COUNT = _number(int, 1)
+
+
+def _plot(fn, *args):
+    """Run a plotting call; an unwritable path or an unknown image type is a user error, not a traceback."""
+    try:
+        fn(*args)
+    except (OSError, ValueError) as exc:
+        raise DdrError("cannot write the plot: %s" % exc) from None
+
+
 def _progress(done, total):
     sys.stderr.write("\r%d/%d" % (done, total) + ("\n" if done == total else ""))
     sys.stderr.flush()
@@ -79,7 +110,7 @@ def cmd_sim_run(args):
     if args.plot:
         from ddr import plot
 
-        plot.velocity_comparison([(args.awc, result, trace)], args.plot, args.scenario)
+        _plot(plot.velocity_comparison, [(args.awc, result, trace)], args.plot, args.scenario)
     if args.json:
         print(to_json(result))
     else:
@@ -99,10 +130,7 @@ def cmd_sim_demo(args):
             runs.append((awc, result, trace))
             out.append(result)
         path = "%s/%s.png" % (args.out, name)
-        try:
-            plot.velocity_comparison(runs, path, name + ": no anti-windup, clamping, static AWC")
-        except OSError as exc:
-            raise DdrError("cannot write %s: %s" % (path, exc.strerror)) from None
+        _plot(plot.velocity_comparison, runs, path, name + ": no anti-windup, clamping, static AWC")
         print("wrote " + path, file=sys.stderr)
     print_table(out, ["scenario", "awc", "overshoot_percent", "settling_s", "iae", "saturated_fraction",
                       "counts_lost"])
@@ -168,7 +196,7 @@ def cmd_sysid(args):
     if args.plot:
         from ddr import plot
 
-        plot.sysid_report(result, args.plot, hwmodel.simulate)
+        _plot(plot.sysid_report, result, args.plot, hwmodel.simulate)
     if args.json:
         out = {"model": doc, "sides": {}}
         for side, res in result["sides"].items():
@@ -226,7 +254,7 @@ def cmd_tune(args):
         for label, awc in (("none", AWC_NONE), ("clamp", AWC_CLAMP), ("static", AWC_STATIC)):
             t, w, u = sim.run(g["kp"], g["ki"], awc, g["awc_gain"], lambda s: target, 1.2)
             curves.append((label, t, w, u, np.full(t.size, target)))
-        plot.tune_report(curves, args.plot, "tuned gains on the model, left wheel: step to 0.9 x bound")
+        _plot(plot.tune_report, curves, args.plot, "tuned gains on the model, left wheel: step to 0.9 x bound")
     if args.json:
         print(to_json(gains))
         return 0
@@ -293,20 +321,20 @@ def build_parser():
     sim = sub.add_parser("sim", help="run the simulated robot").add_subparsers(dest="sim_command", required=True)
     run = sim.add_parser("run", help="run one scenario on the simulated slave firmware")
     run.add_argument("scenario", help="velocity-step or windup")
-    run.add_argument("--target", type=float, help="velocity-step target, rad/s (default 45)")
+    run.add_argument("--target", type=FINITE, help="velocity-step target, rad/s (default 45)")
     run.add_argument("--awc", choices=AWC_CHOICES, default="static", help="anti-windup (default static)")
     run.add_argument("--decode", type=int, choices=(1, 2, 4), help="encoder decode mode (default: firmware's)")
     run.add_argument("--estimator", choices=("pll", "ma"), help="speed estimator (default: firmware's)")
-    run.add_argument("--ma-window", type=int, help="moving-average window, ticks")
-    run.add_argument("--pll-bandwidth", type=float, help="tracking-loop bandwidth, rad/s")
-    run.add_argument("--loop-hz", type=int, help="velocity-loop rate, 100 to 200 Hz")
-    run.add_argument("--kp", type=float, help="PI proportional gain, duty per rad/s (both wheels)")
-    run.add_argument("--ki", type=float, help="PI integral gain, duty per rad (both wheels)")
-    run.add_argument("--awc-gain", type=float, help="static AWC gain, 1/s (both wheels)")
+    run.add_argument("--ma-window", type=COUNT, help="moving-average window, ticks")
+    run.add_argument("--pll-bandwidth", type=POSITIVE, help="tracking-loop bandwidth, rad/s")
+    run.add_argument("--loop-hz", type=COUNT, help="velocity-loop rate, 100 to 200 Hz")
+    run.add_argument("--kp", type=NONNEG, help="PI proportional gain, duty per rad/s (both wheels)")
+    run.add_argument("--ki", type=NONNEG, help="PI integral gain, duty per rad (both wheels)")
+    run.add_argument("--awc-gain", type=NONNEG, help="static AWC gain, 1/s (both wheels)")
     run.add_argument("--no-hint", action="store_true", help="always read the direction from the channels")
     run.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (from ddr sysid)")
     run.add_argument("--gains", metavar="GAINS.json", help="PI and AWC gains (from ddr tune)")
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--seed", type=SEED, default=0)
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--csv", metavar="PATH", help="write the trace as telemetry CSV")
     run.add_argument("--plot", metavar="PNG", help="write a plot")
@@ -314,13 +342,13 @@ def build_parser():
 
     demo = sim.add_parser("demo", help="velocity step and windup, with none/clamp/static side by side")
     demo.add_argument("--out", default=".", help="folder for the PNG plots")
-    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--seed", type=SEED, default=0)
     demo.set_defaults(func=cmd_sim_demo)
 
     enc = sim.add_parser("encoders", help="counts lost per decode mode and speed under the IRQ model")
-    enc.add_argument("--duration", type=float, default=2.0, help="seconds per speed (default 2)")
-    enc.add_argument("--rated", type=float, default=50.0, help="rated top wheel speed, rad/s (default 50)")
-    enc.add_argument("--gc-interval-ms", type=float, default=0.0, help="background GC pause every N ms (0: none)")
+    enc.add_argument("--duration", type=POSITIVE, default=2.0, help="seconds per speed (default 2)")
+    enc.add_argument("--rated", type=POSITIVE, default=50.0, help="rated top wheel speed, rad/s (default 50)")
+    enc.add_argument("--gc-interval-ms", type=NONNEG, default=0.0, help="background GC pause every N ms (0: none)")
     enc.add_argument("--no-hint", action="store_true", help="always read the direction from the channels")
     enc.add_argument("--json", action="store_true")
     enc.set_defaults(func=cmd_sim_encoders)
@@ -330,17 +358,17 @@ def build_parser():
     bm.add_argument("--out", required=True, metavar="CSV")
     bm.add_argument("--side", choices=("l", "r", "both"), default="both", help="which motors are driven")
     bm.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (default: the placeholders)")
-    bm.add_argument("--noise", type=float, default=0.02, help="process noise, rad/s per tick (default 0.02)")
-    bm.add_argument("--seed", type=int, default=0)
+    bm.add_argument("--noise", type=NONNEG, default=0.02, help="process noise, rad/s per tick (default 0.02)")
+    bm.add_argument("--seed", type=SEED, default=0)
     bm.set_defaults(func=cmd_sim_bench_motor)
 
     flt = sim.add_parser("faults", help="fault campaign on the simulated slave's command link")
-    flt.add_argument("--seed", type=int, default=0)
+    flt.add_argument("--seed", type=SEED, default=0)
     flt.add_argument("--json", action="store_true")
     flt.set_defaults(func=cmd_sim_faults)
 
     serve = sim.add_parser("serve", help="the simulated slave on a pty, for any serial program to open")
-    serve.add_argument("--seed", type=int, default=0)
+    serve.add_argument("--seed", type=SEED, default=0)
     serve.add_argument("--store", metavar="PATH", help="the slave's settings file (default: a fresh temporary one)")
     serve.set_defaults(func=cmd_sim_serve)
 
@@ -348,9 +376,9 @@ def build_parser():
     si.add_argument("files", nargs="+", metavar="FILE.csv")
     si.add_argument("--side", choices=("l", "r", "both"), default="both")
     si.add_argument("--order", choices=("1", "2", "auto"), default="auto")
-    si.add_argument("--window", type=int, default=0,
+    si.add_argument("--window", type=_number(int, 0), default=0,
                     help="moving-average window the logged speed went through, ticks (0: use it as it is)")
-    si.add_argument("--cpr", type=int, default=390, help="counts per revolution in the logs (x1 decoding: 390)")
+    si.add_argument("--cpr", type=COUNT, default=390, help="counts per revolution in the logs (x1 decoding: 390)")
     si.add_argument("--json", action="store_true")
     si.add_argument("--plot", metavar="PNG")
     si.add_argument("--out", metavar="MODEL.json")
@@ -358,10 +386,10 @@ def build_parser():
 
     tu = sub.add_parser("tune", help="PI, anti-windup and position-loop gains from a motor model")
     tu.add_argument("model", metavar="MODEL.json")
-    tu.add_argument("--zeta", type=float, help="closed-loop damping (default 0.9)")
-    tu.add_argument("--wn", type=float, help="closed-loop natural frequency, rad/s (default 2 / tau)")
-    tu.add_argument("--settling", type=float, help="2 %% settling time, s (with --overshoot)")
-    tu.add_argument("--overshoot", type=float, help="overshoot, percent (with --settling)")
+    tu.add_argument("--zeta", type=POSITIVE, help="closed-loop damping (default 0.9)")
+    tu.add_argument("--wn", type=POSITIVE, help="closed-loop natural frequency, rad/s (default 2 / tau)")
+    tu.add_argument("--settling", type=POSITIVE, help="2 %% settling time, s (with --overshoot)")
+    tu.add_argument("--overshoot", type=POSITIVE, help="overshoot, percent (with --settling)")
     tu.add_argument("--optimize", action="store_true", help="refine kp, ki on the nonlinear model")
     tu.add_argument("--json", action="store_true")
     tu.add_argument("--plot", metavar="PNG")

@@ -178,7 +178,7 @@ def run(seed=0, progress=None):
         "resync_frames_lost_max": max(resync_lost),
         "failsafe_stop_ms_max": max(stop_ms),
         "failsafe_motors_off_ms_max": max(off_ms),
-        "crashes": c.crashes,
+        "crashes": c.crashes + c.node.crashes,
         "nonzero_duty_after_estop": nonzero,
         "estopped": estopped,
     }

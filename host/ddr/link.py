@@ -81,7 +81,7 @@ class SerialLink(Peer):
 
         super().__init__()
         try:
-            self.ser = serial.serial_for_url(url, baudrate=baudrate, timeout=0.05)
+            self.ser = serial.serial_for_url(url, baudrate=baudrate, timeout=0.05, write_timeout=1.0)
         except (serial.SerialException, ValueError) as exc:
             raise LinkError("cannot open %s: %s" % (url, exc)) from None
         self.ack_timeout_s = ack_timeout_s
@@ -105,14 +105,21 @@ class SerialLink(Peer):
                 return
             if data:
                 with self._cond:
-                    self.feed(data)
+                    try:
+                        self.feed(data)
+                    except Exception as exc:  # a bug here must end the link loudly, not silently
+                        self._error = "parser failed: %s" % exc
+                        self._cond.notify_all()
+                        return
 
     def on_message(self, msg):
         self._cond.notify_all()  # the reader holds the lock while it feeds
 
     def send(self, msg_id, values):
         """Fire and forget (SET_SPEED is never retried: a newer command supersedes it)."""
-        self._write(self.frame(msg_id, values))
+        with self._cond:  # the encoder's buffers and sequence number are shared with request()
+            data = self.frame(msg_id, values)
+        self._write(data)
 
     def _write(self, data):
         import serial
@@ -122,16 +129,16 @@ class SerialLink(Peer):
         except (serial.SerialException, OSError) as exc:
             raise LinkError("write failed: %s" % exc) from None
 
-    def wait_for(self, pred, timeout_s, past=False):
-        """The first message arriving from now on that satisfies pred (with past=True, the newest one already
-        received counts too), or None after timeout_s."""
+    def wait_for(self, pred, timeout_s, past=False, seen=None):
+        """The first message arriving from now on (or after the first `seen` messages) that satisfies pred (with
+        past=True, the newest one already received counts too), or None after timeout_s."""
         deadline = time.monotonic() + timeout_s
         with self._cond:
             if past:
                 for msg in reversed(self.inbox):
                     if pred(msg):
                         return msg
-            seen = self.received
+            seen = self.received if seen is None else seen
             while True:
                 fresh = list(self.inbox)[-(self.received - seen):] if self.received > seen else []
                 seen = self.received
@@ -146,16 +153,20 @@ class SerialLink(Peer):
     def request(self, msg_id, values, reply_id=None):
         """A state-changing message with ACK_REQ, retried with a fresh sequence number up to `retries` times;
         returns the ACK (or, with reply_id, the reply message). Raises LinkError on NAK or silence."""
+        seqs = set()  # an ACK for any attempt answers the request (a late one must not cause another try)
         for _ in range(self.retries + 1):
             with self._cond:
                 data = self.frame(msg_id, values, ack=reply_id is None)
-                seq = (self.tx.seq - 1) & 0xFF
+                seqs.add((self.tx.seq - 1) & 0xFF)
+                seen = self.received  # taken before writing, so a reply the reader handles first is not missed
             self._write(data)
             if reply_id is None:
-                msg = self.wait_for(lambda m: m.msg_id == M.ACK and m.values[0] == msg_id and m.values[1] == seq,
-                                    self.ack_timeout_s)
+                msg = self.wait_for(lambda m: m.msg_id == M.ACK and m.values[0] == msg_id and m.values[1] in seqs,
+                                    self.ack_timeout_s, seen=seen)
             else:
-                msg = self.wait_for(lambda m: m.msg_id == reply_id, self.ack_timeout_s)
+                side = values[0] if msg_id == M.GET_GAINS else None  # a late GAINS for the other side is no answer
+                msg = self.wait_for(lambda m: m.msg_id == reply_id and (side is None or m.values[0] == side),
+                                    self.ack_timeout_s, seen=seen)
             if msg is None:
                 continue
             if reply_id is None and msg.values[2] != M.OK:

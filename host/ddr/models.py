@@ -26,11 +26,14 @@ def check_side(side, m):
     for k in MODEL_KEYS:
         if k not in m:
             raise DdrError("motor model side %s lacks %s" % (side, k))
+    for k in MODEL_KEYS + (("zeta", "wn") if m.get("order") == 2 else ()):
+        if k in m and (isinstance(m[k], bool) or not isinstance(m[k], (int, float)) or m[k] != m[k]):
+            raise DdrError("motor model side %s: %s must be a number" % (side, k))
     if m["order"] not in (1, 2):
         raise DdrError("motor model side %s: order must be 1 or 2" % side)
     if m["order"] == 2 and not ("zeta" in m and "wn" in m):
         raise DdrError("motor model side %s: order 2 needs zeta and wn" % side)
-    for k in ("K", "tau_s", "omega_max_rad_s"):
+    for k in ("K", "tau_s", "omega_max_rad_s") + (("zeta", "wn") if m["order"] == 2 else ()):
         if not m[k] > 0:
             raise DdrError("motor model side %s: %s must be > 0" % (side, k))
     if not 0 <= m["deadzone_duty"] < 1023:
@@ -68,7 +71,7 @@ def load_gains(path):
         g = doc.get(side) if isinstance(doc, dict) else None
         if not isinstance(g, dict) or any(k not in g for k in GAIN_KEYS):
             raise DdrError("gains file %s: side %s needs %s" % (path, side, ", ".join(GAIN_KEYS)))
-        if any(not 0 <= g[k] < (1 << 30) / SCALE for k in GAIN_KEYS):
+        if any(not isinstance(g[k], (int, float)) or not 0 <= g[k] < (1 << 30) / SCALE for k in GAIN_KEYS):
             raise DdrError("gains file %s: side %s has a gain out of range" % (path, side))
         out["gains_" + side] = {k: float(g[k]) for k in GAIN_KEYS}
     return out

@@ -33,6 +33,8 @@ def read_csv(path):
             rows = list(csv.reader(f))
     except OSError as exc:
         raise DdrError("cannot read %s: %s" % (path, exc.strerror)) from None
+    except (UnicodeDecodeError, csv.Error):
+        raise DdrError("%s is not a CSV text file" % path) from None
     if not rows:
         raise DdrError("%s is empty" % path)
     head = [h.strip() for h in rows[0]]

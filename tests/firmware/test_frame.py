@@ -100,3 +100,13 @@ def test_sequence_numbers_wrap():
     p.feed(bytes(e.encode(M.ESTOP, (1,))))
     p.feed(bytes(e.encode(M.ESTOP, (1,))))
     assert [g[1] for g in got] == [255, 0]
+
+
+def test_runs_of_nonzero_bytes_of_every_length_are_rejected_cleanly():
+    e = M.Encoder()
+    for n in range(1, 120):
+        p, got = collector()
+        p.feed(b"\x00" + b"\x01" * n + b"\x00")
+        p.feed(b"\x00" + b"\xff" * n + b"\x00")
+        p.feed(bytes(e.encode(M.ESTOP, (1,))))
+        assert [g[0] for g in got] == [M.ESTOP], n

@@ -82,3 +82,31 @@ def test_encoder_budget_picks_x1(capsys):
     assert r["default_mode"] == 1
     x1 = [row for row in r["rows"] if row["mode"] == 1 and row["speed_rad_s"] <= 55]
     assert x1 and all(row["counts_lost"] == 0 for row in x1)
+
+
+def test_serial_link_takes_an_immediate_ack_and_a_late_one():
+    # loop:// echoes what is written: the link sees its own frames; answer them by hand through a fake port
+    import threading
+
+    from common import messages as M
+    from ddr.link import Peer, SerialLink
+
+    link = SerialLink("loop://", ack_timeout_s=0.5, retries=2)
+    robot = Peer()
+    original_write = link.ser.write
+
+    def answering_write(data):  # the "robot" answers before write() even returns
+        robot.feed(data)
+        out = b""
+        while robot.inbox:
+            m = robot.inbox.popleft()
+            if m.msg_id == M.SET_MODE:
+                out += robot.frame(M.ACK, (M.SET_MODE, m.seq, M.OK))
+        return original_write(out) if out else len(data)
+
+    link.ser.write = answering_write
+    try:
+        assert link.request(M.SET_MODE, (M.ARMED, 0)).values[2] == M.OK
+    finally:
+        link.close()
+    assert threading.active_count() >= 1

@@ -38,7 +38,7 @@ def test_arbitrary_bytes_never_raise_in_any_chunking(data, chunk):
     p, got = parser()
     for i in range(0, len(data), chunk):
         p.feed(data[i:i + chunk])
-    assert len(p._acc) == frame.MAX_WIRE and len(p._body) == frame.MAX_BODY + 1
+    assert len(p._acc) == frame.MAX_BODY + 1 and len(p._body) == frame.MAX_BODY + 1
 
 
 def test_a_megabyte_without_a_delimiter_costs_one_overflow_and_no_memory():
@@ -46,7 +46,7 @@ def test_a_megabyte_without_a_delimiter_costs_one_overflow_and_no_memory():
     junk = bytes(random.Random(1).randrange(1, 256) for _ in range(4096))
     for _ in range(256):
         p.feed(junk)
-    assert p.overflow == 1 and len(p._acc) == frame.MAX_WIRE
+    assert p.overflow == 1 and len(p._acc) == frame.MAX_BODY + 1
     p.feed(wire([(M.ESTOP, (1,))])[0])
     assert [g[0] for g in got] == [M.ESTOP]
 

@@ -204,3 +204,56 @@ def test_errors_are_reported_and_rate_limited(tmp_path):
     assert h.peer.latest[M.HEARTBEAT].values[3] == 3
     times = [m.t_rx for m in h.peer.inbox if m.name == "ERROR"]
     assert all(b - a >= 0.49 for a, b in zip(times, times[1:]))
+
+
+def test_a_duplicate_is_acknowledged_with_the_original_result():
+    h = armed()
+    data = h.peer.frame(M.SET_GAINS, (0, 1, 2, 3), ack=True)  # refused while ARMED
+    h.write(data)
+    h.step(2)
+    h.write(data)
+    h.step(2)
+    assert [a.values[2] for a in h.acks(M.SET_GAINS)] == [M.BAD_STATE, M.BAD_STATE]
+
+
+def test_an_older_speed_command_is_never_applied():
+    h = armed()
+    old = h.peer.frame(M.SET_SPEED, (3000, 3000, 300))
+    stop = h.peer.frame(M.SET_SPEED, (0, 0, 300))
+    h.write(stop)
+    h.step(2)
+    h.write(old)  # reordered (or replayed) after the stop
+    h.step(5)
+    assert h.node.loop.wheels[0].setpoint == 0.0 and h.node.stale_dropped == 1
+
+
+def test_a_mode_change_without_ack_request_is_ignored():
+    h = SimHost()
+    h.send(M.SET_MODE, (M.ARMED, 0), ack=False)
+    h.step(3)
+    assert h.node.mode == M.DISARMED
+
+
+def test_an_exception_in_the_loop_stops_the_motors_and_the_node_goes_on():
+    h = armed()
+    h.run(0.3, every=0.05, each=lambda t: h.send(M.SET_SPEED, (3000, 3000, 300)))
+    assert duties(h)[0] > 0
+
+    def boom():
+        raise MemoryError("memory allocation failed")
+
+    h.node.loop.poll = boom
+    h.step(1)
+    assert h.node.crashes == 1 and h.node.mode == M.FAILSAFE and duties(h) == [0, 0]
+    h.step(3)
+    assert duties(h) == [0, 0]
+
+
+def test_settings_with_a_valid_checksum_but_wrong_types_mean_defaults(tmp_path):
+    from slave.store import Store
+    import os
+
+    path = str(tmp_path / "slave.json")
+    Store(os, path).save({"loop_hz": "fast"}, {"l": [1, 2, 3], "r": [1, 2, 3]})
+    h = SimHost(store_path=path)
+    assert h.node.flags & M.FLAG_CONFIG_DEFAULTS and h.node.loop.period_us == 10000

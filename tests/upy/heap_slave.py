@@ -62,7 +62,7 @@ if WHOLE:
     node = SlaveNode(uart, clock, lambda ov: app.build(hw, ov), Store(os, "/tmp/ddr-heap-slave.json"))
     loop = node.loop
     host = M.Encoder()
-    uart.pending = bytes(host.encode(M.SET_MODE, (M.ARMED, 0)))
+    uart.pending = bytes(host.encode(M.SET_MODE, (M.ARMED, 0), 1))  # ACK_REQ: mode changes must ask for an ACK
 else:
     loop = app.build(hw)
     loop.set_setpoints(20.0, -20.0)
