@@ -35,28 +35,28 @@ def micropython():
     return path
 
 
+def run_upy(script, what):
+    """Stdout of one of this package's MicroPython benchmark scripts, run on the firmware's sources."""
+    env = dict(os.environ, MICROPYPATH="%s:%s" % (ROOT / "firmware", ROOT))
+    p = subprocess.run([micropython(), str(Path(__file__).with_name(script))], env=env, capture_output=True,
+                       text=True, timeout=600)
+    if p.returncode != 0:
+        last = ((p.stdout + p.stderr).strip().splitlines() or ["?"])[-1]
+        raise DdrError("%s benchmark failed under micropython: %s" % (what, last))
+    return p.stdout
+
+
 def handler_costs():
     """{(mode, path): (handler_ns, empty_call_ns, ratio)} from the unix port."""
-    env = dict(os.environ, MICROPYPATH="%s:%s" % (ROOT / "firmware", ROOT))
-    p = subprocess.run([micropython(), str(Path(__file__).with_name("bench_handler_upy.py"))], env=env,
-                       capture_output=True, text=True, timeout=600)
-    if p.returncode != 0:
-        raise DdrError("handler benchmark failed under micropython: " + (p.stderr.strip().splitlines() or ["?"])[-1])
     out = {}
-    for line in p.stdout.splitlines():
+    for line in run_upy("bench_handler_upy.py", "handler").splitlines():
         mode, path, h, e, r = line.split()
         out[(int(mode), path)] = (float(h), float(e), float(r))
     return out
 
 
 def codec_us_per_frame_upy():
-    env = dict(os.environ, MICROPYPATH="%s:%s" % (ROOT / "firmware", ROOT))
-    p = subprocess.run([micropython(), str(Path(__file__).with_name("bench_codec_upy.py"))], env=env,
-                       capture_output=True, text=True, timeout=600)
-    if p.returncode != 0:
-        raise DdrError("codec benchmark failed under micropython: " + ((p.stdout + p.stderr).strip().splitlines()
-                                                                        or ["?"])[-1])
-    return float(p.stdout.split()[-1])
+    return float(run_upy("bench_codec_upy.py", "codec").split()[-1])
 
 
 def uart_utilisation(baud=115200):
