@@ -42,6 +42,12 @@ def test_encoder_handlers_do_not_allocate():
     assert "handler_alloc: ok" in out
 
 
+def test_the_link_path_does_not_allocate():
+    code, out = run([tool("micropython"), "tests/upy/link_alloc.py"], {"MICROPYPATH": "firmware:."})
+    assert code == 0, out
+    assert "link_alloc: ok" in out
+
+
 def _compile(src, dst, arch=True):
     dst.parent.mkdir(parents=True, exist_ok=True)
     cmd = [tool("mpy-cross")] + (["-march=xtensa"] if arch else []) + ["-o", str(dst), str(src)]

@@ -112,7 +112,9 @@ class Parser:
         return self.overflow + self.cobs_err + self.bad_version + self.unknown_id + self.bad_len + self.crc_err
 
     def feed(self, data, n=None):
-        """data: bytes or bytearray (MicroPython's memoryview has no find); n: how many of its bytes (default all)."""
+        """data: bytes or bytearray (MicroPython's memoryview has no find); n: how many of its bytes (default all).
+        Allocation-free: delimiters are found with find(), bytes are copied one by one (a frame is < 40 bytes;
+        slicing would allocate a copy every call, and allocations mean GC pauses that cost encoder counts)."""
         n = len(data) if n is None else n
         i = 0
         acc = self._acc
@@ -121,13 +123,15 @@ class Parser:
             j = data.find(b"\x00", i, n)
             stop = n if j < 0 else j
             if not self._skip:
-                k = stop - i
-                if self._n + k > cap:
+                m = self._n
+                if m + stop - i > cap:
                     self._skip = True
                     self.overflow += 1
                 else:
-                    acc[self._n:self._n + k] = data[i:stop]
-                    self._n += k
+                    for q in range(i, stop):
+                        acc[m] = data[q]
+                        m += 1
+                    self._n = m
             if j < 0:
                 return
             if self._n and not self._skip:
@@ -152,8 +156,9 @@ class Parser:
             if code == 0 or end > n:
                 self.cobs_err += 1
                 return
-            body[w:w + end - r] = acc[r:end]
-            w += end - r
+            for q in range(r, end):
+                body[w] = acc[q]
+                w += 1
             r = end
             if code != 0xFF and r < n:
                 body[w] = 0

@@ -87,17 +87,32 @@ def unpack(msg_id, body):
 
 
 class Encoder:
-    """One sender: its sequence counter and preallocated buffers. frame_of() returns a memoryview of the wire bytes,
-    valid until the next call."""
+    """One sender: its sequence counter and preallocated buffers. encode() returns a memoryview of the wire bytes,
+    valid until the next call. The allocation-free way (the slave's telemetry): struct.pack_into the payload into
+    `payload` yourself, then finish(msg_id)."""
 
     def __init__(self):
         self.seq = 0
-        self._payload = bytearray(frame.MAX_PAYLOAD)
+        self.payload = bytearray(frame.MAX_PAYLOAD)
         self._out = bytearray(frame.MAX_WIRE)
-        self._view = memoryview(self._out)
+        view = memoryview(self._out)
+        self._views = [view[:k] for k in range(frame.MAX_WIRE + 1)]  # made once: slicing would allocate
+
+    def finish(self, msg_id, flags=0):
+        w = frame.encode(msg_id, self.seq, self.payload, SIZES[msg_id], SCHEMAS[msg_id], self._out, flags)
+        self.seq = (self.seq + 1) & 0xFF
+        return self._views[w]
 
     def encode(self, msg_id, values, flags=0):
-        n = pack_into(msg_id, self._payload, *values)
-        w = frame.encode(msg_id, self.seq, self._payload, n, SCHEMAS[msg_id], self._out, flags)
-        self.seq = (self.seq + 1) & 0xFF
-        return self._view[:w]
+        pack_into(msg_id, self.payload, *values)
+        return self.finish(msg_id, flags)
+
+
+def i16(buf, off):
+    """A little-endian int16 from buf, without the tuple struct.unpack_from would allocate."""
+    v = buf[off] | (buf[off + 1] << 8)
+    return v - 0x10000 if v & 0x8000 else v
+
+
+def u16(buf, off):
+    return buf[off] | (buf[off + 1] << 8)

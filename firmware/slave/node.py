@@ -4,6 +4,8 @@
 # SET_DUTY; FAILSAFE: no valid frame for 500 ms, motors off until an acknowledged SET_MODE; ESTOP: latched by an
 # ESTOP frame, cleared only by SET_MODE(DISARMED, clear_estop=1). A SET_SPEED older than min(ttl, 300 ms) ramps the
 # wheels to zero and is never resumed: only a new command moves them again (docs/protocol.md).
+import struct
+
 from common import frame
 from common import messages as M
 from slave import config as config_mod
@@ -24,6 +26,8 @@ ERR_CRASH = 5  # the main loop caught an exception: motors off
 DECEL_RAD_S2 = 200.0  # the stale-command ramp to zero
 SPEED_LIMIT_CRAD_S = 10000  # |SET_SPEED| above 100 rad/s is refused as a bad argument
 _ESTIMATORS = ("ma", "pll")
+_TELEMETRY_FMT = M.FORMATS[M.TELEMETRY]
+_HEARTBEAT_FMT = M.FORMATS[M.HEARTBEAT]
 _AWCS = ("none", "clamp", "static")
 
 
@@ -53,7 +57,8 @@ class SlaveNode:
         self._last_frame = now
         self._cmd_deadline = now
         self._cmd_live = False
-        self._duty_cmd = (0, 0)
+        self._duty_l = 0
+        self._duty_r = 0
         self._sp_cmd = [0.0, 0.0]  # rad/s, the last command
         self._sp = [0.0, 0.0]  # rad/s, what the loop is given (ramps when the command is stale)
         self._last_poll = now
@@ -168,7 +173,10 @@ class SlaveNode:
         if msg_id == M.SET_MODE and not flags & frame.FLAG_ACK_REQ:
             self._last_result = None  # a mode change must be acknowledged: refused unheard
             return
-        result = self._handle(msg_id, M.unpack(msg_id, body), now)
+        if msg_id == M.SET_SPEED or msg_id == M.SET_DUTY or msg_id == M.HEARTBEAT:
+            result = self._command(msg_id, body, now)  # the 50 Hz traffic: decoded without allocating
+        else:
+            result = self._handle(msg_id, M.unpack(msg_id, body), now)
         if result == M.OK and (msg_id == M.SET_SPEED or msg_id == M.SET_DUTY):
             self._speed_seq = seq
         self._last_result = result
@@ -179,29 +187,6 @@ class SlaveNode:
         mode = self.mode
         if msg_id == M.ESTOP:
             self._enter(M.ESTOPPED)
-            return M.OK
-        if msg_id == M.HEARTBEAT:
-            return M.OK
-        if msg_id == M.SET_SPEED:
-            if mode != M.ARMED:
-                return M.BAD_STATE
-            left, right, ttl = v
-            if not (-SPEED_LIMIT_CRAD_S <= left <= SPEED_LIMIT_CRAD_S and -SPEED_LIMIT_CRAD_S <= right <= SPEED_LIMIT_CRAD_S):
-                return M.BAD_ARG
-            self._sp_cmd = [left / 100.0, right / 100.0]
-            self._sp = [left / 100.0, right / 100.0]
-            self._cmd_deadline = self.clock.ticks_add(now, ttl if ttl < CMD_TIMEOUT_MS else CMD_TIMEOUT_MS)
-            self._cmd_live = True
-            return M.OK
-        if msg_id == M.SET_DUTY:
-            if mode != M.BENCH:
-                return M.BAD_STATE
-            left, right, ttl = v
-            if not (-1023 <= left <= 1023 and -1023 <= right <= 1023):
-                return M.BAD_ARG
-            self._duty_cmd = (left, right)
-            self._cmd_deadline = self.clock.ticks_add(now, ttl if ttl < CMD_TIMEOUT_MS else CMD_TIMEOUT_MS)
-            self._cmd_live = True
             return M.OK
         if msg_id == M.SET_MODE:
             return self._set_mode(v[0], v[1])
@@ -220,6 +205,33 @@ class SlaveNode:
             self._send(M.CONFIG, self._config_values())
             return None
         return M.UNSUPPORTED
+
+    def _command(self, msg_id, body, now):
+        """HEARTBEAT, SET_SPEED and SET_DUTY, read straight from the frame's body (payload at offset 4)."""
+        if msg_id == M.HEARTBEAT:
+            return M.OK
+        left = M.i16(body, 4)
+        right = M.i16(body, 6)
+        ttl = M.u16(body, 8)
+        if msg_id == M.SET_SPEED:
+            if self.mode != M.ARMED:
+                return M.BAD_STATE
+            if not (-SPEED_LIMIT_CRAD_S <= left <= SPEED_LIMIT_CRAD_S and -SPEED_LIMIT_CRAD_S <= right <= SPEED_LIMIT_CRAD_S):
+                return M.BAD_ARG
+            sp = self._sp
+            cmd = self._sp_cmd
+            sp[0] = cmd[0] = left * 0.01
+            sp[1] = cmd[1] = right * 0.01
+        else:
+            if self.mode != M.BENCH:
+                return M.BAD_STATE
+            if not (-1023 <= left <= 1023 and -1023 <= right <= 1023):
+                return M.BAD_ARG
+            self._duty_l = left
+            self._duty_r = right
+        self._cmd_deadline = self.clock.ticks_add(now, ttl if ttl < CMD_TIMEOUT_MS else CMD_TIMEOUT_MS)
+        self._cmd_live = True
+        return M.OK
 
     def _set_mode(self, mode, clear):
         if self.mode == M.ESTOPPED:
@@ -302,8 +314,10 @@ class SlaveNode:
             self._telemetry(now)
         if clock.ticks_diff(now, self._next_hb) >= 0:
             self._next_hb = clock.ticks_add(now, HEARTBEAT_MS)
-            self._send(M.HEARTBEAT, (clock.ticks_diff(now, self._t0) & 0x3FFFFFFF, self.mode, self.status(),
-                                     self.last_err))
+            tx = self.tx
+            struct.pack_into(_HEARTBEAT_FMT, tx.payload, 0, clock.ticks_diff(now, self._t0) & 0x3FFFFFFF, self.mode,
+                             self.status(), self.last_err)
+            self.uart.write(tx.finish(M.HEARTBEAT))
         if self._err_pending and clock.ticks_diff(now, self._next_err) >= 0:
             self._next_err = clock.ticks_add(now, ERROR_MS)
             self._send(M.ERROR, (self._err_pending, self._err_detail & 0xFFFF, self.errors & 0xFFFF))
@@ -331,9 +345,10 @@ class SlaveNode:
             return
         stale = self.clock.ticks_diff(now, self._cmd_deadline) >= 0
         if mode == M.BENCH:
-            duty = self._duty_cmd if self._cmd_live and not stale else (0, 0)
-            for wheel, d in zip(self.loop.wheels, duty):
-                wheel.motor.set_duty(d)
+            live = self._cmd_live and not stale
+            w = self.loop.wheels
+            w[0].motor.set_duty(self._duty_l if live else 0)
+            w[1].motor.set_duty(self._duty_r if live else 0)
             return
         if stale:
             self._cmd_live = False
@@ -359,11 +374,14 @@ class SlaveNode:
         return s
 
     def _telemetry(self, now):
-        wl, wr = self.loop.wheels
-        self._send(M.TELEMETRY, (
-            self.clock.ticks_diff(now, self._t0) & 0x3FFFFFFF,
-            _crad(wl.setpoint), _crad(wr.setpoint), _crad(wl.speed), _crad(wr.speed),
-            wl.count(), wr.count(), wl.motor.duty, wr.motor.duty, self.mode, self.status()))
+        w = self.loop.wheels
+        wl = w[0]
+        wr = w[1]
+        tx = self.tx
+        struct.pack_into(_TELEMETRY_FMT, tx.payload, 0, self.clock.ticks_diff(now, self._t0) & 0x3FFFFFFF,
+                         _crad(wl.setpoint), _crad(wr.setpoint), _crad(wl.speed), _crad(wr.speed),
+                         wl.count(), wr.count(), wl.motor.duty, wr.motor.duty, self.mode, self.status())
+        self.uart.write(tx.finish(M.TELEMETRY))
 
 
 def _crad(w):
