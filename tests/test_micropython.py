@@ -11,7 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware"
 HEAPSIZE = 60000  # docs/memory.md: about 30 KB free on the ESP8266, objects about twice as big on the 64-bit port
-HEAPSIZE_WHOLE = 72000  # the whole slave with its link: measured 49 KB once built; docs/memory.md says what it means
+HEAPSIZE_WHOLE = 72000  # the whole slave with its link: measured 51 KB once built; docs/memory.md says what it means
 STUBS = ROOT / ".venv" / "stubs"
 
 

@@ -95,13 +95,16 @@ class Encoder:
         self.seq = 0
         self.payload = bytearray(frame.MAX_PAYLOAD)
         self._out = bytearray(frame.MAX_WIRE)
-        view = memoryview(self._out)
-        self._views = [view[:k] for k in range(frame.MAX_WIRE + 1)]  # made once: slicing would allocate
+        self._view = memoryview(self._out)
+        self._views = {}  # wire length -> a view of the buffer: made once per length, as slicing allocates
 
     def finish(self, msg_id, flags=0):
         w = frame.encode(msg_id, self.seq, self.payload, SIZES[msg_id], SCHEMAS[msg_id], self._out, flags)
         self.seq = (self.seq + 1) & 0xFF
-        return self._views[w]
+        v = self._views.get(w)
+        if v is None:  # a message's wire length is fixed (size + 9), so this happens once per message type
+            v = self._views[w] = self._view[:w]
+        return v
 
     def encode(self, msg_id, values, flags=0):
         pack_into(msg_id, self.payload, *values)

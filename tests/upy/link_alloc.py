@@ -27,6 +27,7 @@ def sink(msg_id, seq, flags, body, size):
 p = frame.Parser(sink, M.SCHEMAS, M.SIZES)
 slave = M.Encoder()
 fmt = M.FORMATS[M.TELEMETRY]
+slave.finish(M.TELEMETRY)  # the first frame of a type makes its view, once
 micropython.heap_lock()
 try:
     p.feed(stream, n)  # as the node feeds its receive buffer
