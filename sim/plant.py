@@ -67,11 +67,8 @@ class MotorPlant:
         return float(min(self.omega_max, max(-self.omega_max, self.state[0])))
 
     def _linear(self, x0, x_ss, t):
-        """Linear-block state at offsets t (s) from x0 under a constant input with equilibrium x_ss: (len(t), 2)."""
-        if self.order == 1:
-            out = np.zeros((t.size, 2))
-            out[:, 0] = x_ss[0] + (x0[0] - x_ss[0]) * np.exp(-t / self.tau)
-            return out
+        """Second-order linear-block state at offsets t (s) from x0 under a constant input with equilibrium x_ss,
+        (len(t), 2), by the modal form (the first order has its closed form inline in sample and commit)."""
         modal = self._vinv @ (x0 - x_ss)
         return x_ss + ((np.exp(np.outer(t, self._lam)) * modal) @ self._vec.T).real
 

@@ -6,7 +6,7 @@
 import math
 
 from common import messages as M
-from sim.bench_host import SimHost
+from sim.wired_host import SimHost
 from sim.uart import NO_FAULTS
 
 PHASES: tuple = (

@@ -1,8 +1,11 @@
 # Plots (the only module that imports matplotlib): velocity-loop comparisons as PNG files.
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+from ddr.hwmodel import static_speed  # noqa: E402
 
 
 def velocity_comparison(runs, path, title):
@@ -49,11 +52,7 @@ def sysid_report(result, path, simulate):
         if pts:
             u = [p[0] for p in pts]
             ax.plot(u, [p[1] for p in pts], ".", ms=4, label="plateaus")
-        import numpy as np
-
         uu = np.linspace(-1023, 1023, 400)
-        from ddr.hwmodel import static_speed
-
         ax.plot(uu, static_speed(m, uu), lw=1, label="K %.4g, dead-zone %.0f, bound %.1f" % (
             m["K"], m["deadzone_duty"], m["omega_max_rad_s"]))
         ax.set_xlabel("duty")

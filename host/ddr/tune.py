@@ -11,6 +11,7 @@ import numpy as np
 from scipy import optimize
 
 from ddr import hwmodel
+from ddr import models as model_files
 from ddr.errors import DdrError
 from slave.pi import AWC_NONE, AWC_STATIC, PI
 from slave.speed import MovingAverage
@@ -164,6 +165,6 @@ def tune(models, **kw):
     for side in ("l", "r"):
         out[side] = tune_side(models[side], **kw)
         g = out[side]
-        g["kp_e4"], g["ki_e4"], g["awc_e4"] = (int(round(g[k] * 1e4)) for k in ("kp", "ki", "awc_gain"))
+        g["kp_e4"], g["ki_e4"], g["awc_e4"] = model_files.gains_e4(g)  # what the slave's SET_GAINS carries
     out["position"] = position_gains(models)
     return out

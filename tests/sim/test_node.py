@@ -3,7 +3,7 @@
 import numpy as np
 
 from common import messages as M
-from sim.bench_host import SimHost
+from sim.wired_host import SimHost
 
 
 def armed(**kw):
