@@ -240,20 +240,24 @@ class SlaveSim:
         return [abs(self.ideal_counts[w] - queued[w] - self.loop.wheels[w].decoder.count) for w in range(2)]
 
     def run(self, duration_s, setpoints=None, trace=None, duties=None):
-        """setpoints(t_s) -> (left, right) rad/s, or duties(t_s) -> (left, right) duty open loop, applied before
-        each tick. Records one row per tick."""
+        """setpoints(t_s) -> (left, right) rad/s, applied before each tick; or duties(t_s) -> (left, right), open
+        loop, set at each tick as the firmware would. Records one row per tick, as telemetry does: the speeds
+        measured at the tick and the duty applied from it on (closed loop: the PI's output of that tick)."""
         trace = trace if trace is not None else Trace()
         wheels = self.loop.wheels
         end = self.t_us + duration_s * 1e6
         t0 = self.t_us
+        if duties is not None:
+            d = duties(0.0)
+            self.hold_duties(d[0], d[1])
         while self.t_us < end:
-            if duties is not None:
-                d = duties((self.t_us - t0) * 1e-6)
-                self.hold_duties(d[0], d[1])
-            elif setpoints is not None:
+            if duties is None and setpoints is not None:
                 sp = setpoints((self.t_us - t0) * 1e-6)
                 self.set_setpoints(sp[0], sp[1])
             t = self.step()
+            if duties is not None:
+                d = duties((t - t0) * 1e-6)
+                self.hold_duties(d[0], d[1])
             wl, wr = wheels
             trace.append((
                 (t - t0) * 1e-6, wl.setpoint, wr.setpoint, wl.speed, wr.speed, wl.motor.duty, wr.motor.duty,

@@ -72,8 +72,9 @@ def print_table(rows, columns):
         print("  ".join(v.ljust(w) for v, w in zip(row, widths)))
 
 
-def _sim_config(args):
-    """Firmware configuration overrides from the command line (the rest stays at the firmware's defaults)."""
+def _sim_config(args, gains_file=None):
+    """Firmware configuration overrides from the command line (the rest stays at the firmware's defaults); gains
+    from a gains file, with --kp/--ki/--awc-gain given on the command line applied over them."""
     from slave import config
 
     cfg = {}
@@ -82,13 +83,13 @@ def _sim_config(args):
             cfg[key] = getattr(args, key)
     if args.no_hint:
         cfg["direction_hint"] = False
-    gains = dict(config.DEFAULT_GAINS)
-    for key in ("kp", "ki", "awc_gain"):
-        if getattr(args, key) is not None:
-            gains[key] = getattr(args, key)
-    if gains != config.DEFAULT_GAINS:
-        cfg["gains_l"] = gains
-        cfg["gains_r"] = dict(gains)
+    for side in ("l", "r"):
+        gains = dict(gains_file["gains_" + side]) if gains_file else dict(config.DEFAULT_GAINS)
+        for key in ("kp", "ki", "awc_gain"):
+            if getattr(args, key) is not None:
+                gains[key] = getattr(args, key)
+        if gains != config.DEFAULT_GAINS:
+            cfg["gains_" + side] = gains
     return cfg
 
 
@@ -97,10 +98,8 @@ def cmd_sim_run(args):
 
     from ddr import models
 
-    cfg = _sim_config(args)
     motors = models.load_model(args.model) if args.model else None
-    if args.gains:
-        cfg.update(models.load_gains(args.gains))
+    cfg = _sim_config(args, models.load_gains(args.gains) if args.gains else None)
     result, trace = simrun.run(args.scenario, args.awc, args.target, args.seed, cfg, motors)
     if args.csv:
         try:
@@ -161,6 +160,8 @@ def cmd_sim_bench_motor(args):
     from sim.slave_sim import SlaveSim
 
     levels, hold = experiments.PROFILES[args.experiment]()
+    if args.noise > 50.0:
+        raise DdrError("--noise %g rad/s per tick is beyond any motor; give 0 to about 1" % args.noise)
     motors = models.load_model(args.model) if args.model else None
     try:
         sim = SlaveSim(motors=motors, seed=args.seed, noise_rad_s=args.noise)
@@ -283,7 +284,9 @@ def cmd_sim_faults(args):
     else:
         for k, v in result.items():
             print("%-28s %s" % (k, _fmt(v) if not isinstance(v, dict) else v))
-    return 0 if result["crashes"] == 0 and result["corrupt_accepted"] <= result["corrupt_accept_bound"] else 1
+    ok = (result["crashes"] == 0 and result["corrupt_accepted"] <= result["corrupt_accept_bound"]
+          and result["nonzero_duty_after_estop"] == 0 and result["estopped"])
+    return 0 if ok else 1
 
 
 def cmd_sim_serve(args):
@@ -358,7 +361,7 @@ def build_parser():
     bm.add_argument("--out", required=True, metavar="CSV")
     bm.add_argument("--side", choices=("l", "r", "both"), default="both", help="which motors are driven")
     bm.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (default: the placeholders)")
-    bm.add_argument("--noise", type=NONNEG, default=0.02, help="process noise, rad/s per tick (default 0.02)")
+    bm.add_argument("--noise", type=_number(float, 0.0), default=0.02, help="process noise, rad/s per tick (default 0.02)")
     bm.add_argument("--seed", type=SEED, default=0)
     bm.set_defaults(func=cmd_sim_bench_motor)
 
@@ -376,8 +379,9 @@ def build_parser():
     si.add_argument("files", nargs="+", metavar="FILE.csv")
     si.add_argument("--side", choices=("l", "r", "both"), default="both")
     si.add_argument("--order", choices=("1", "2", "auto"), default="auto")
-    si.add_argument("--window", type=_number(int, 0), default=0,
-                    help="moving-average window the logged speed went through, ticks (0: use it as it is)")
+    si.add_argument("--window", type=_number(int, 0), default=2,
+                    help="moving-average window the logged speed went through, ticks (default 2, the firmware's; "
+                         "0 for a raw speed signal)")
     si.add_argument("--cpr", type=COUNT, default=390, help="counts per revolution in the logs (x1 decoding: 390)")
     si.add_argument("--json", action="store_true")
     si.add_argument("--plot", metavar="PNG")

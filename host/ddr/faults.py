@@ -1,6 +1,6 @@
 # `ddr sim faults`: a scripted fault campaign against the simulated slave, driven by a simulated master.
 #
-# The master sends SET_SPEED at 50 Hz and HEARTBEAT at 20 Hz (re-arming after a failsafe, as a real master would)
+# The master sends SET_SPEED at 50 Hz and HEARTBEAT at about 17 Hz (every third tick) (re-arming after a failsafe, as a real master would)
 # while the host-to-slave line goes through: a clean link, random bit flips at three rates, garbage bursts, byte
 # drops, duplicated bytes and frames, delays, disconnects, resets (boot garbage on the line), and an ESTOP.
 import math

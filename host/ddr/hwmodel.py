@@ -24,16 +24,17 @@ def linear_block(params, dt):
 
 
 def simulate(params, u, dt, window=0):
-    """Wheel speed (rad/s) for the duty sequence u held for dt each, from rest. window > 0 adds the firmware's
-    moving average over that many ticks, as the logged speed would show it."""
+    """Wheel speed (rad/s) at each tick for the duties u, u[k] applied from tick k on (as telemetry logs it), from
+    rest. window > 0 returns what the firmware's moving average over that many ticks reports instead: the angle
+    turned over the last `window` ticks divided by their time."""
     b, a = linear_block(params, dt)
     y = signal.lfilter(b, a, deadzone(u, params["deadzone_duty"]))
     w = np.clip(y, -params["omega_max_rad_s"], params["omega_max_rad_s"])
-    if window and window > 1:
-        # the estimate at tick k is the mean speed over the last `window` ticks; the first ticks average what exists
-        c = np.cumsum(np.concatenate([[0.0], w]))
-        n = np.minimum(np.arange(1, w.size + 1), window)
-        w = (c[1:] - c[np.arange(1, w.size + 1) - n]) / n
+    if window and window > 0:
+        theta = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * dt)])  # angle at each tick (trapezoid)
+        k = np.arange(w.size)
+        n = np.minimum(k, window)
+        w = np.where(n > 0, (theta - theta[k - n]) / (np.maximum(n, 1) * dt), 0.0)
     return w
 
 

@@ -4,6 +4,7 @@
 # 2), deadzone_duty (0 for |u| <= d, u - d*sign(u) beyond, after clipping to +-1023), omega_max_rad_s (output clip),
 # fit_percent. Gains: per side kp, ki, awc_gain (floats) and the integers x 10^4 the slave's SET_GAINS carries.
 import json
+import math
 
 from ddr.errors import DdrError
 
@@ -23,12 +24,14 @@ def _read(path, what):
 
 
 def check_side(side, m):
+    if not isinstance(m, dict):
+        raise DdrError("motor model side %s must be an object with %s" % (side, ", ".join(MODEL_KEYS)))
     for k in MODEL_KEYS:
         if k not in m:
             raise DdrError("motor model side %s lacks %s" % (side, k))
     for k in MODEL_KEYS + (("zeta", "wn") if m.get("order") == 2 else ()):
-        if k in m and (isinstance(m[k], bool) or not isinstance(m[k], (int, float)) or m[k] != m[k]):
-            raise DdrError("motor model side %s: %s must be a number" % (side, k))
+        if k in m and (isinstance(m[k], bool) or not isinstance(m[k], (int, float)) or not math.isfinite(m[k])):
+            raise DdrError("motor model side %s: %s must be a finite number" % (side, k))
     if m["order"] not in (1, 2):
         raise DdrError("motor model side %s: order must be 1 or 2" % side)
     if m["order"] == 2 and not ("zeta" in m and "wn" in m):
@@ -71,7 +74,8 @@ def load_gains(path):
         g = doc.get(side) if isinstance(doc, dict) else None
         if not isinstance(g, dict) or any(k not in g for k in GAIN_KEYS):
             raise DdrError("gains file %s: side %s needs %s" % (path, side, ", ".join(GAIN_KEYS)))
-        if any(not isinstance(g[k], (int, float)) or not 0 <= g[k] < (1 << 30) / SCALE for k in GAIN_KEYS):
+        if any(isinstance(g[k], bool) or not isinstance(g[k], (int, float)) or not 0 <= g[k] < (1 << 30) / SCALE
+               for k in GAIN_KEYS):
             raise DdrError("gains file %s: side %s has a gain out of range" % (path, side))
         out["gains_" + side] = {k: float(g[k]) for k in GAIN_KEYS}
     return out

@@ -29,8 +29,8 @@ class Record:
 
 def read_csv(path):
     try:
-        with open(path, newline="") as f:
-            rows = list(csv.reader(f))
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            rows = [r for r in csv.reader(f) if any(c.strip() for c in r)]
     except OSError as exc:
         raise DdrError("cannot read %s: %s" % (path, exc.strerror)) from None
     except (UnicodeDecodeError, csv.Error):
@@ -46,16 +46,26 @@ def read_csv(path):
     data = rows[1:]
     if len(data) < MIN_ROWS:
         raise DdrError("%s has %d samples; system identification needs at least %d" % (path, len(data), MIN_ROWS))
-    try:
-        cols = {h: np.array([float(r[i]) for r in data]) for i, h in enumerate(head) if h}
-    except (ValueError, IndexError):
-        raise DdrError("%s has a row that is not all numbers" % path) from None
+    wanted = need + [c for c in ("count_l", "count_r") if c in head]
+    cols = {}
+    for name in wanted:  # only the columns used: others may hold anything
+        i = head.index(name)
+        vals = np.empty(len(data))
+        for k, r in enumerate(data):
+            try:
+                vals[k] = float(r[i])
+            except (ValueError, IndexError):
+                raise DdrError("%s row %d: %s is not a number" % (path, k + 2, name)) from None
+        bad = np.nonzero(~np.isfinite(vals))[0]
+        if bad.size:
+            raise DdrError("%s row %d: %s is not finite" % (path, int(bad[0]) + 2, name))
+        cols[name] = vals
     if np.any(np.diff(cols["t_s"]) <= 0):
         raise DdrError("%s: t_s must increase from row to row" % path)
     counts = None
     if "count_l" in cols and "count_r" in cols:
         counts = {"l": cols["count_l"], "r": cols["count_r"]}
-    return Record(path, cols["t_s"], {"l": cols["duty_l"], "r": cols["duty_r"]},
+    return Record(path, cols["t_s"], {"l": np.clip(cols["duty_l"], -1023, 1023), "r": np.clip(cols["duty_r"], -1023, 1023)},
                   {"l": cols["omega_l"], "r": cols["omega_r"]}, counts)
 
 
@@ -88,7 +98,7 @@ def fit_static(points):
 
     moving = w > 0.05 * w_top
     k0 = float(np.polyfit(u[moving], w[moving], 1)[0]) if moving.sum() >= 2 else w_top / 1023.0
-    d0 = float(u[moving].min()) if moving.any() else 0.0
+    d0 = min(float(u[moving].min()) if moving.any() else 0.0, 1000.0)
     sol = optimize.least_squares(resid, [max(k0, 1e-4), d0, w_top * 1.01],
                                  bounds=([1e-6, 0.0, 1e-3], [10.0, 1022.0, 1e4]))
     K, d, wmax = sol.x
@@ -204,8 +214,8 @@ def identify_side(records, side, order, window):
         p = refine(records, side, p0, window)
         fits = [fit_on(p, r, side, window) for r in records]
         score = float(np.mean(fits))
-        # order 2 must earn its two extra parameters: one point of fit or more
-        if best is None or score > best[2] + (1.0 if o == 2 else 0.0):
+        # order 2 must earn its two extra parameters: a fifth less misfit (100 - fit) than order 1
+        if best is None or (100.0 - score) < 0.8 * (100.0 - best[2]):
             best = (p, st, score, fits)
     p, st, score, fits = best
     p["fit_percent"] = round(score, 2)
@@ -218,7 +228,11 @@ def cross_validate(records, side, order, window):
         return None
     table = []
     for r in records:
-        p = identify_side([r], side, order, window)["model"]
+        try:
+            p = identify_side([r], side, order, window)["model"]
+        except DdrError:  # this log alone does not identify the motor (e.g. all below the dead-zone)
+            table.append(None)
+            continue
         table.append([round(fit_on(p, q, side, window), 2) for q in records])
     return table
 
@@ -260,7 +274,9 @@ def coupling(records, side):
     return float(np.mean(ratios)) if ratios else None
 
 
-def identify(paths, sides=("l", "r"), order="auto", window=0, cpr=390):
+def identify(paths, sides=("l", "r"), order="auto", window=2, cpr=390):
+    """window: the moving average (ticks) the logged speed went through, the firmware's default being 2; 0 for a
+    raw speed signal."""
     records = [read_csv(p) for p in paths]
     result = {"datasets": [r.name for r in records], "window": window, "sides": {}}
     for side in sides:

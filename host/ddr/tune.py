@@ -48,7 +48,8 @@ class LoopSim:
         self.window = window
         self.cpr = cpr
         b, a = hwmodel.linear_block(model, self.dt)
-        self.b, self.a = b, a
+        # the ZOH blocks are strictly proper (b[0] = 0): y[k] depends on u[k-1], the duty chosen at the last tick
+        self.b, self.a = b[1:], a
 
     def run(self, kp, ki, awc, awc_gain, setpoint, seconds):
         m = self.m
@@ -67,6 +68,7 @@ class LoopSim:
         wmax = m["omega_max_rad_s"]
         d = m["deadzone_duty"]
         u = 0.0
+        w_prev = 0.0
         for k in range(n):
             # plant over one tick under the duty chosen last tick
             ud = u - d if u > d else (u + d if u < -d else 0.0)
@@ -74,7 +76,8 @@ class LoopSim:
             y = (sum(b[i] * uh[i] for i in range(len(b))) - sum(a[i] * yh[i - 1] for i in range(1, len(a)))) / a[0]
             yh = [y] + yh[:-1]
             w = wmax if y > wmax else (-wmax if y < -wmax else y)
-            theta += w * self.dt
+            theta += 0.5 * (w + w_prev) * self.dt
+            w_prev = w
             w_true[k] = w
             speed = est.update(int(math.floor(theta / rad_per_count)), dt_us)
             u = pi.update(setpoint(k * self.dt), speed, self.dt)
@@ -88,14 +91,29 @@ def step_metrics(t, w, target):
     return float(e.sum() * (t[1] - t[0])), over
 
 
+def top_speed(model):
+    """The fastest steady speed the motor reaches: its bound, or full duty's if that is lower."""
+    return min(model["omega_max_rad_s"], model["K"] * (1023.0 - model["deadzone_duty"]))
+
+
+def settles(sim, kp, ki, awc_gain, target):
+    """The design holds a step to `target` on the model: the last 0.3 s within 3 % of it, without a limit cycle."""
+    t, w, _ = sim.run(kp, ki, AWC_STATIC, awc_gain, lambda s: target, 2.0)
+    tail = w[t >= t[-1] - 0.3]
+    return bool(np.all(np.isfinite(w)) and np.max(np.abs(tail - target)) <= 0.03 * abs(target))
+
+
 def design_cost(sim, kp, ki, awc_gain, wmax):
+    """IAE of a saturating and an unsaturated step, plus penalties on overshoot beyond 2 % and on not having
+    settled within 2 % by the end (a limit cycle must never look cheap)."""
     cost = 0.0
     worst = 0.0
     for frac, weight in ((0.9, 1.0), (0.3, 0.5)):
         target = frac * wmax
         t, w, _ = sim.run(kp, ki, AWC_STATIC, awc_gain, lambda s: target, 1.2)
         iae, over = step_metrics(t, w, target)
-        cost += weight * iae
+        tail = float(np.max(np.abs(w[t >= t[-1] - 0.3] - target))) / target * 100.0
+        cost += weight * iae + 10.0 * max(0.0, tail - 2.0) ** 2
         worst = max(worst, over)
     return cost + 10.0 * max(0.0, worst - 2.0) ** 2, worst
 
@@ -116,12 +134,30 @@ def tune_side(model, zeta=0.9, wn=None, settling=None, overshoot=None, do_optimi
             raise DdrError("give --settling and --overshoot together")
         zeta = zeta_from_overshoot(overshoot)
         wn = 4.0 / (zeta * settling)
-    if wn is None:
-        wn = 2.0 / tau  # twice as fast as the open loop
-    kp, ki = pole_placement(K, tau, zeta, wn)
     sim = LoopSim(model)
-    wmax = model["omega_max_rad_s"]
-    theory = {"kp": kp, "ki": ki}
+    wmax = top_speed(model)
+    method = "pole placement"
+    if wn is not None:
+        kp, ki = pole_placement(K, tau, zeta, wn)
+    else:
+        # twice as fast as the open loop, or the fastest of halvings from there that settles on the model; for a
+        # lightly damped second-order motor (not the first-order one the formula assumes) an integral-dominant PI
+        # with its crossover well below the resonance
+        candidates = []
+        for k in range(4):
+            w = 2.0 / tau / (2 ** k)
+            if w * 2.0 * zeta * tau > 1.0:
+                candidates.append(("pole placement",) + pole_placement(K, tau, zeta, w) + (w,))
+        if model["order"] == 2:
+            for div in (2.0, 4.0, 8.0):
+                wc = model["wn"] / div
+                candidates.append(("integral-dominant", wc / (2.0 * model["wn"] * K), wc / K, wc))
+        for method, kp, ki, wn in candidates:
+            if all(settles(sim, kp, ki, 2.0 * ki / kp, f * wmax) for f in (0.9, 0.3)):
+                break
+        else:
+            raise DdrError("no design settles on this model: give --zeta/--wn or --settling/--overshoot")
+    theory = {"kp": kp, "ki": ki, "method": method}
     awc_gain = 2.0 * ki / kp
     if do_optimize:
         def cost(x):
@@ -136,7 +172,14 @@ def tune_side(model, zeta=0.9, wn=None, settling=None, overshoot=None, do_optimi
         c, over = design_cost(sim, kp, ki, float(g), wmax)
         sweep.append((float(g), c + windup_iae(sim, kp, ki, AWC_STATIC, float(g), wmax), over))
     awc_gain = min(sweep, key=lambda r: r[1])[0]
-    step_c, step_over = design_cost(sim, kp, ki, awc_gain, wmax)
+    limit = (1 << 30) / 1e4  # what SET_GAINS can carry
+    if not all(math.isfinite(g) and 0 <= g < limit for g in (kp, ki, awc_gain)):
+        raise DdrError("the design needs gains beyond what the slave takes (0 to %.0f): kp %.4g, ki %.4g; "
+                       "try a lower --wn" % (limit, kp, ki))
+    for frac in (0.9, 0.3):
+        if not settles(sim, kp, ki, awc_gain, frac * wmax):
+            raise DdrError("the design does not settle on this model (step to %.0f %% of top speed): kp %.4g, "
+                           "ki %.4g; try another --zeta/--wn or --settling/--overshoot" % (100 * frac, kp, ki))
     t, w, _ = sim.run(kp, ki, AWC_NONE, 0.0, lambda s: 0.9 * wmax, 1.2)
     none_iae, none_over = step_metrics(t, w, 0.9 * wmax)
     t, w, _ = sim.run(kp, ki, AWC_STATIC, awc_gain, lambda s: 0.9 * wmax, 1.2)

@@ -44,7 +44,7 @@ def write_log(path, model, profile, noise, seed, sides=("l", "r")):
 def test_first_order_parameters_come_back(tmp_path, seed, noise):
     files = [write_log(tmp_path / "step.csv", TRUE1, "step", noise, seed),
              write_log(tmp_path / "stair.csv", TRUE1, "staircase", noise, seed + 10)]
-    res = sysid.identify(files, order="1")
+    res = sysid.identify(files, order="1", window=0)  # raw speed, no moving average
     for side in ("l", "r"):
         m = res["sides"][side]["model"]
         assert m["K"] == pytest.approx(TRUE1["K"], rel=0.03)
@@ -58,7 +58,7 @@ def test_first_order_parameters_come_back(tmp_path, seed, noise):
 def test_second_order_parameters_come_back_and_auto_picks_order_2(tmp_path, seed):
     files = [write_log(tmp_path / "step.csv", TRUE2, "step", 0.05, seed),
              write_log(tmp_path / "stair.csv", TRUE2, "staircase", 0.05, seed + 10)]
-    m = sysid.identify(files, order="auto")["sides"]["l"]["model"]
+    m = sysid.identify(files, order="auto", window=0)["sides"]["l"]["model"]
     assert m["order"] == 2
     assert m["K"] == pytest.approx(TRUE2["K"], rel=0.03)
     assert m["zeta"] == pytest.approx(TRUE2["zeta"], rel=0.05)
@@ -86,7 +86,7 @@ def test_cross_validation_and_coupling_tables(tmp_path):
     files = [write_log(tmp_path / "a.csv", TRUE1, "staircase", 0.05, 1),
              write_log(tmp_path / "b.csv", TRUE1, "step", 0.05, 2),
              write_log(tmp_path / "c.csv", TRUE1, "step", 0.05, 3, sides=("r",))]
-    res = sysid.identify(files, order="1")
+    res = sysid.identify(files, order="1", window=0)
     cv = res["sides"]["r"]["cross_validation"]
     assert len(cv) == 3 and all(len(row) == 3 for row in cv)
     assert res["sides"]["l"]["coupling_fraction"] is not None  # c.csv drives only the right wheel
@@ -102,7 +102,7 @@ def test_the_simulated_bench_identifies_the_simulators_motor(tmp_path, capsys):
 
     doc = json.loads(out.splitlines()[-1])["model"]
     assert doc["l"]["K"] == pytest.approx(0.055, rel=0.03)
-    assert doc["l"]["tau_s"] == pytest.approx(0.1, rel=0.05)
+    assert doc["l"]["tau_s"] == pytest.approx(0.1, rel=0.02)  # with the firmware's moving average modelled
     assert abs(doc["r"]["deadzone_duty"] - 82.0) <= 5.0
     assert model.exists()
 
@@ -114,6 +114,8 @@ def test_the_simulated_bench_identifies_the_simulators_motor(tmp_path, capsys):
      "no log drives side"),
     ("t_s,duty_l,duty_r,omega_l,omega_r\n" + "".join("%g,300,300,5,5\n" % (k * 0.01) for k in range(1, 100)),
      "no step out of rest"),
+    ("t_s,duty_l,duty_r,omega_l,omega_r\n" + "".join("%g,300,300,nan,5\n" % (k * 0.01) for k in range(1, 100)),
+     "not finite"),
 ])
 def test_bad_logs_are_one_clear_error(tmp_path, capsys, text, words):
     p = tmp_path / "bad.csv"
@@ -126,7 +128,7 @@ def test_bad_logs_are_one_clear_error(tmp_path, capsys, text, words):
 def test_read_csv_refuses_non_numbers(tmp_path):
     p = tmp_path / "x.csv"
     p.write_text("t_s,duty_l,duty_r,omega_l,omega_r\n" + "0.01,a,0,0,0\n" * 60)
-    with pytest.raises(DdrError, match="not all numbers"):
+    with pytest.raises(DdrError, match="row 2: duty_l is not a number"):
         sysid.read_csv(str(p))
 
 
@@ -141,3 +143,23 @@ def test_coupling_is_measured_when_the_plant_has_it(tmp_path):
     trace.write_csv(str(path))
     c = sysid.coupling([sysid.read_csv(str(path))], "r")
     assert c == pytest.approx(0.1, abs=0.01)
+
+
+def test_extra_columns_blank_lines_a_bom_and_oversized_duties_are_fine(tmp_path):
+    src = write_log(tmp_path / "s.csv", TRUE1, "staircase", 0.0, 0)
+    rows = open(src).read().splitlines()
+    text = "\ufeff" + rows[0] + ",note\n" + "".join(r.replace(",1020,", ",1500,") + ",x\n\n" for r in rows[1:])
+    p = tmp_path / "odd.csv"
+    p.write_text(text, encoding="utf-8")
+    m = sysid.identify([str(p)], order="1", window=0)["sides"]["l"]["model"]
+    assert m["K"] == pytest.approx(TRUE1["K"], rel=0.03)
+
+
+def test_bench_logs_record_the_duty_applied_from_each_tick(tmp_path):
+    # the same convention as closed-loop telemetry: a step's first row has the new duty, its speed the old state
+    from sim.slave_sim import SlaveSim
+
+    trace = SlaveSim(noise_rad_s=0.0).run(0.2, duties=lambda t: (600.0, 0.0) if t >= 0.1 else (0.0, 0.0))
+    duty, w = trace["duty_l"], trace["omega_true_l"]
+    first = int(np.argmax(duty > 0))
+    assert abs(w[first]) < 0.01 and w[first + 1] > 0.1

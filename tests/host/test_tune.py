@@ -85,5 +85,9 @@ def test_cli_tune_then_simulate_with_model_and_gains(tmp_path, capsys):
     capsys.readouterr()
     assert main(["sim", "run", "velocity-step", "--model", str(m), "--gains", str(g), "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["counts_lost"] == 0 and r["overshoot_percent"] < 5.0
+    design = json.loads(g.read_text())["l"]["design"]
+    # tune's own loop model and the full simulator (edge-level encoders, IRQ model) agree on these gains
+    assert r["counts_lost"] == 0
+    assert abs(r["overshoot_percent"] - design["step_0.9_overshoot_percent"]) < 1.5
+    assert abs(r["iae"] - design["step_0.9_iae"]) < 0.15 * design["step_0.9_iae"]
     assert main(["sim", "run", "velocity-step", "--gains", str(tmp_path / "missing.json")]) == 2
