@@ -59,8 +59,7 @@ class SlaveNode:
         self._cmd_live = False
         self._duty_l = 0
         self._duty_r = 0
-        self._sp_cmd = [0.0, 0.0]  # rad/s, the last command
-        self._sp = [0.0, 0.0]  # rad/s, what the loop is given (ramps when the command is stale)
+        self._sp = [0.0, 0.0]  # rad/s: the last command, ramped towards zero once it is stale
         self._last_poll = now
         self._next_tlm = now
         self._next_hb = now
@@ -132,7 +131,6 @@ class SlaveNode:
             wheel.setpoint = 0.0
             wheel.motor.coast()
         self._sp = [0.0, 0.0]
-        self._sp_cmd = [0.0, 0.0]
         self._cmd_live = False
 
     def _enter(self, mode):
@@ -219,9 +217,8 @@ class SlaveNode:
             if not (-SPEED_LIMIT_CRAD_S <= left <= SPEED_LIMIT_CRAD_S and -SPEED_LIMIT_CRAD_S <= right <= SPEED_LIMIT_CRAD_S):
                 return M.BAD_ARG
             sp = self._sp
-            cmd = self._sp_cmd
-            sp[0] = cmd[0] = left * 0.01
-            sp[1] = cmd[1] = right * 0.01
+            sp[0] = left * 0.01
+            sp[1] = right * 0.01
         else:
             if self.mode != M.BENCH:
                 return M.BAD_STATE

@@ -10,7 +10,7 @@ import math
 import numpy as np
 from scipy import optimize
 
-from ddr import hwmodel
+from ddr import hwmodel, metrics
 from ddr import models as model_files
 from ddr.errors import DdrError
 from slave.pi import AWC_NONE, AWC_STATIC, PI
@@ -86,9 +86,8 @@ class LoopSim:
 
 
 def step_metrics(t, w, target):
-    e = np.abs(target - w)
-    over = max(0.0, float((w - target).max()) / target * 100.0)
-    return float(e.sum() * (t[1] - t[0])), over
+    """(IAE, overshoot %) of a step from rest, measured as ddr.metrics measures a trace."""
+    return metrics.iae(t, w, target), metrics.overshoot_percent(np.r_[0.0, t], np.r_[0.0, w], target)
 
 
 def top_speed(model):
