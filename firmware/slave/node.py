@@ -34,6 +34,8 @@ _AWCS = ("none", "clamp", "static")
 class SlaveNode:
     """`build(overrides)` returns a new velocity loop (slave.app.build bound to the hardware)."""
 
+    reraise = False  # tests set it: poll() then re-raises instead of turning an exception into FAILSAFE
+
     def __init__(self, uart, clock, build, store):
         self.uart = uart
         self.clock = clock
@@ -288,6 +290,8 @@ class SlaveNode:
         try:
             return self._poll()
         except Exception:
+            if self.reraise:
+                raise
             self.crashes += 1
             for wheel in self.loop.wheels:
                 wheel.enabled = False
@@ -334,7 +338,7 @@ class SlaveNode:
 
     def _watchdog(self, now, dt):
         mode = self.mode
-        if mode in (M.DISARMED, M.ESTOPPED, M.FAILSAFE):
+        if mode != M.ARMED and mode != M.BENCH:  # (`mode in (...)` would build a tuple on every pass)
             return
         if self.clock.ticks_diff(now, self._last_frame) >= LINK_TIMEOUT_MS:
             self._enter(M.FAILSAFE)
