@@ -6,7 +6,7 @@ STUBS := $(VENV)/stubs
 READY := $(VENV)/.ready
 OUT := out
 
-.PHONY: all setup test test-py test-upy sim bench lint clean
+.PHONY: all setup test test-py test-upy sim bench lint clean romfs
 
 all: setup
 
@@ -39,6 +39,11 @@ sim: setup
 
 bench: setup
 	$(BIN)/ddr bench
+
+# The slave's ROMFS image (build/romfs/slave.romfs) for the FLASH_2M_ROMFS firmware, from firmware/slave/manifest.py,
+# and the main.py the board's filesystem needs beside it (docs/memory.md).
+romfs: setup
+	$(BIN)/python -m ddr.romfs slave
 
 lint: setup
 	cd firmware && ../$(BIN)/python -m mypy --config-file mypy.ini slave common

@@ -1,0 +1,284 @@
+# A board's ROMFS image: staged from its manifest, built with `mpremote romfs build`, and measured on the unix port.
+#
+# On the FLASH_2M_ROMFS firmware the image is mounted at /rom at boot, with /rom and /rom/lib on sys.path, and its
+# .mpy files execute in place from flash. The board still runs main.py (and boot.py) from its own filesystem, never
+# from /rom, so those destinations are written beside the image, for `mpremote cp` (docs/memory.md).
+import os
+import runpy
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from ddr.errors import DdrError
+
+ROOT = Path(__file__).resolve().parents[2]
+FIRMWARE = ROOT / "firmware"
+BUILD = ROOT / "build" / "romfs"
+UPY = ROOT / "tests" / "upy"  # the unix-port scripts, and board_fakes.py (the stand-ins for machine)
+# ports/esp8266/boards/esp8266_2MiB_ROMFS.ld (ESP8266_GENERIC, variant FLASH_2M_ROMFS): FLASH_ROMFS org = 0x402b0000,
+# len = 320K = 327,680 bytes, up to the filesystem at 0x40300000 (the header comment's "0x402c0000" is a typo).
+PARTITION_BYTES = 320 * 1024
+FS_FILES = ("main.py", "boot.py")  # the board runs these from its filesystem (ports/esp8266/main.c), never /rom
+HEADER = b"\xd2\xcd\x31"  # a ROMFS image's first bytes (extmod/vfs_rom.c)
+BOARD_ARCH = "xtensa"  # ports/esp8266/Makefile: MPY_CROSS_FLAGS += -march=xtensa
+UNIX_ARCH = "x64"  # the unix port here; bytecode-only .mpy files are byte-identical whatever -march says
+# BRIEF section 2, reference/esp8266.md section 12: the 64-bit unix port needs about 1.55x the board's heap
+UNIX_PER_BOARD = 1.55
+FREE_AFTER_BOOT = 30 * 1024  # bytes of GC heap free after boot on the ESP8266 (the low end of the 30-35 KB)
+BUDGET = 18 * 1024  # the firmware's share of it, at board scale (BRIEF section 8)
+MEASURE_HEAPSIZE = 512 * 1024  # large enough that a measuring run never collects for lack of room
+
+
+class Image:
+    """What `build` made: the image, the files for the board's filesystem, and each file in the image."""
+
+    def __init__(self, path, fs_files, entries):
+        self.path = path
+        self.size = path.stat().st_size
+        self.fs_files = fs_files  # [(host path, destination on the board's filesystem)]
+        self.entries = entries  # [(path in /rom, bytes)]
+
+
+def tool(name):
+    here = Path(sys.executable).parent / name
+    path = str(here) if here.exists() else shutil.which(name)
+    if path is None:
+        raise DdrError("%s is not installed: run `make` (it installs the pinned toolchain into .venv)" % name)
+    return path
+
+
+def _run(cmd, what, env=None):
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+    if p.returncode != 0:
+        last = ((p.stdout + p.stderr).strip().splitlines() or ["exit %d" % p.returncode])[-1]
+        raise DdrError("%s failed: %s" % (what, last))
+    return p.stdout
+
+
+def manifest(board="slave"):
+    """The (source under firmware/, destination on the board) pairs of firmware/BOARD/manifest.py, checked."""
+    path = FIRMWARE / board / "manifest.py"
+    if not path.exists():
+        raise DdrError("no manifest for board %r: expected %s" % (board, path))
+    files = runpy.run_path(str(path)).get("FILES")
+    if not files:
+        raise DdrError("%s: no FILES tuple of (source, destination) pairs" % path)
+    seen = set()
+    for src, dst in files:
+        if not (FIRMWARE / src).is_file():
+            raise DdrError("%s lists %s, which is not a file under firmware/" % (path, src))
+        if dst.startswith("/") or ".." in dst.split("/") or dst in seen:
+            raise DdrError("%s: destination %r is absolute, leaves the board's root or repeats" % (path, dst))
+        seen.add(dst)
+    return tuple(files)
+
+
+def stage(board, into, march=BOARD_ARCH):
+    """Compile the manifest's .py files to .mpy under `into` (other files as they are); returns the pairs that
+    belong on the filesystem instead. Each .mpy names its destination as its source, so the image does not depend
+    on where the tree is checked out."""
+    mpy_cross = tool("mpy-cross")
+    fs_files = []
+    for src, dst in manifest(board):
+        if dst in FS_FILES:
+            fs_files.append((FIRMWARE / src, dst))
+            continue
+        out = Path(into) / dst
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if dst.endswith(".py"):
+            out = out.with_suffix(".mpy")
+            _run([mpy_cross, "-march=" + march, "-s", dst, "-o", str(out), str(FIRMWARE / src)], "mpy-cross on " + src)
+        else:
+            shutil.copyfile(FIRMWARE / src, out)
+    return fs_files
+
+
+def build(board="slave", out_dir=BUILD, march=BOARD_ARCH):
+    """Stage the manifest in a temporary directory and build out_dir/BOARD.romfs from it with mpremote; copy the
+    filesystem files to out_dir/BOARD-fs/. Raises DdrError if a tool fails or the image does not fit."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    image = out_dir / (board + ".romfs")
+    fs_dir = out_dir / (board + "-fs")
+    with tempfile.TemporaryDirectory(prefix="ddr-romfs-") as tmp:
+        fs_files = stage(board, tmp, march)
+        entries = sorted((p.relative_to(tmp).as_posix(), p.stat().st_size) for p in Path(tmp).rglob("*") if p.is_file())
+        # --no-mpy: the stage holds .mpy files only, and mpremote must compile nothing itself (it omits -march)
+        _run([tool("mpremote"), "romfs", "--no-mpy", "-o", str(image), "build", tmp], "mpremote romfs build")
+    if image.read_bytes()[:3] != HEADER:
+        raise DdrError("%s is not a ROMFS image: check the mpremote version (pinned in pyproject.toml)" % image)
+    shutil.rmtree(fs_dir, ignore_errors=True)
+    fs_dir.mkdir()
+    placed = []
+    for src, dst in fs_files:
+        (fs_dir / dst).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, fs_dir / dst)
+        placed.append((fs_dir / dst, dst))
+    result = Image(image, placed, entries)
+    if result.size > PARTITION_BYTES:
+        raise DdrError("%s is %d bytes, more than the %d-byte ROMFS partition of FLASH_2M_ROMFS: ship fewer files"
+                       % (image, result.size, PARTITION_BYTES))
+    return result
+
+
+def frozen_manifest(board="slave", where=BUILD):
+    """A MicroPython manifest (FROZEN_MANIFEST) that freezes what the ROMFS image holds into a firmware build, for
+    boards without a ROMFS partition (1 MB flash); main.py stays on the filesystem as with ROMFS. Paths are
+    relative to `where`, the manifest's folder (manifestfile.py resolves them from there)."""
+    base = os.path.relpath(FIRMWARE, where)
+    lines = ["# Generated from firmware/%s/manifest.py by `make romfs`: the port's modules plus the %s's (docs/memory.md)"
+             % (board, board), 'include("$(PORT_DIR)/boards/manifest.py")']
+    for src, dst in manifest(board):
+        if dst in FS_FILES:
+            continue
+        if src != dst or not dst.endswith(".py"):
+            raise DdrError("cannot freeze %s as %s: frozen modules keep their source path and must be .py" % (src, dst))
+        lines.append('module("%s", base_path="%s")' % (dst, base))
+    return "\n".join(lines) + "\n"
+
+
+def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSIZE, image=None):
+    """Run tests/upy/heap_slave.py on the unix port: the whole slave (what="node") or its velocity loop ("loop"),
+    the firmware from a ROMFS image (deploy="romfs", `image` or one built here), from .mpy files ("mpy") or from the
+    sources ("py"). Returns its figures (bytes of the unix port's heap, the image's own bytes left out) plus
+    `board_bytes`: the larger of the built and peak figures over UNIX_PER_BOARD. The .mpy files are compiled for
+    the unix port's arch: the same bytes as the board's while the firmware has no @native/@viper code."""
+    with tempfile.TemporaryDirectory(prefix="ddr-heap-") as tmp:
+        args = []
+        path = [str(UPY)]
+        if deploy == "romfs":
+            args = [str(image or build(board, tmp, UNIX_ARCH).path)]
+        elif deploy == "mpy":
+            stage(board, tmp, UNIX_ARCH)
+            path.insert(0, tmp)
+        elif deploy == "py":
+            path.insert(0, str(FIRMWARE))
+        else:
+            raise DdrError("deploy must be romfs, mpy or py, not %r" % deploy)
+        env = dict(os.environ, MICROPYPATH=":".join(path))
+        out = _run([tool("micropython"), "-X", "heapsize=%d" % heapsize, str(UPY / "heap_slave.py"), what] + args,
+                   "the %s heap run from %s at heapsize %d" % (what, deploy, heapsize), env)
+    line = [s for s in out.splitlines() if s.startswith("heap_slave %s: ok;" % what)]
+    if not line:
+        raise DdrError("the %s heap run from %s printed no figures: %s" % (what, deploy, out.strip()[-200:]))
+    figures = {k: int(v) for k, v in (kv.split("=") for kv in line[0].split(";", 1)[1].split())}
+    figures["board_bytes"] = int(round(max(figures["used_built"], figures["used_peak"]) / UNIX_PER_BOARD))
+    return figures
+
+
+def board_heapsize(figures, free=FREE_AFTER_BOOT):
+    """The `-X heapsize` at which a run like the one that measured `figures` starts its firmware with `free` bytes
+    (board scale) free, i.e. free * UNIX_PER_BOARD on the unix port: the board's heap after boot, at scale."""
+    overhead = figures["heap_total"] - figures["free0"]  # the port's own start-up, the stand-ins and any image
+    return int((overhead + free * UNIX_PER_BOARD) * MEASURE_HEAPSIZE / figures["heap_total"]) + 1
+
+
+def smallest_heap(deploy="romfs", board="slave", what="node", step=256):
+    """The smallest `-X heapsize` (to `step` bytes) at which heap_use runs, and that run's figures: its `free0` is
+    the free heap the firmware needs when it starts to load, transient peaks (compiling .py, loading .mpy) and
+    fragmentation included, which the collected figures miss. About ten runs."""
+    with tempfile.TemporaryDirectory(prefix="ddr-heap-") as tmp:
+        image = build(board, tmp, UNIX_ARCH).path if deploy == "romfs" else None
+        best = heap_use(deploy, board, what, image=image)
+        lo = best["heap_total"] - best["free0"] + best["used_built"]
+        hi = MEASURE_HEAPSIZE
+        while hi - lo > step:
+            mid = (lo + hi) // 2
+            try:
+                best = heap_use(deploy, board, what, mid, image)
+                hi = mid
+            except DdrError:
+                lo = mid
+    return hi, best
+
+
+def module_heap(deploy="romfs", board="slave"):
+    """[(module, unix heap bytes its import kept, of which qstr pool growth)], imported one after another in
+    manifest order (tests/upy/romfs_modules.py); a row includes what the module imports first, and the pool grows
+    by doubling, so rows are lumpy."""
+    names = [d[:-3].replace("/", ".") for s, d in manifest(board)
+             if d.endswith(".py") and d not in FS_FILES and not d.endswith(("__init__.py", "board.py"))]
+    with tempfile.TemporaryDirectory(prefix="ddr-heap-") as tmp:
+        path = [str(UPY)]
+        if deploy == "romfs":
+            args = [str(build(board, tmp, UNIX_ARCH).path)]
+        else:
+            stage(board, tmp, UNIX_ARCH)
+            path.insert(0, tmp)
+            args = ["-"]
+        env = dict(os.environ, MICROPYPATH=":".join(path))
+        out = _run([tool("micropython"), "-X", "heapsize=%d" % MEASURE_HEAPSIZE, str(UPY / "romfs_modules.py")]
+                   + args + names, "the module heap run from " + deploy, env)
+    rows, pool = [], None
+    for s in out.splitlines():
+        if s.startswith("qstr pool:"):
+            f = dict(kv.split("=") for kv in s.split(":", 1)[1].replace(",", " ").split())
+            now = int(f["n_total_bytes"]) - int(f["n_str_data_bytes"]) * (deploy == "romfs")  # ROMFS: chars in flash
+            if rows and pool is not None:
+                rows[-1][2] = now - pool
+            pool = now
+        elif s.startswith("module "):
+            name, heap = s.split()[1:3]
+            rows.append([name, int(heap.split("=")[1]), 0])
+    return [tuple(r) for r in rows]
+
+
+def report(board="slave"):
+    """The tables of docs/memory.md, measured now (`python -m ddr.romfs --measure`; about a minute)."""
+    out = []
+    with tempfile.TemporaryDirectory(prefix="ddr-romfs-") as tmp:
+        image = build(board, tmp)
+        out.append("image %d bytes, %.1f %% of %d; .mpy files total %d" % (image.size, 100.0 * image.size
+                   / PARTITION_BYTES, PARTITION_BYTES, sum(n for _, n in image.entries)))
+        out += ["  /rom/%s %d" % e for e in image.entries]
+    out.append("deploy what used_built used_peak board_scale smallest_heapsize free_needed free_needed_board")
+    for deploy in ("romfs", "mpy", "py"):
+        for what in ("node", "loop"):
+            f = heap_use(deploy, board, what)
+            smallest, g = smallest_heap(deploy, board, what)
+            out.append("%s %s %d %d %d %d %d %d" % (deploy, what, f["used_built"], f["used_peak"], f["board_bytes"],
+                                                    smallest, g["free0"], round(g["free0"] / UNIX_PER_BOARD)))
+    for deploy in ("romfs", "mpy"):
+        out.append("module heap from %s (unix bytes kept by each import, of which qstr pool growth)" % deploy)
+        out += ["  %s %d %d" % r for r in module_heap(deploy, board)]
+    return "\n".join(out)
+
+
+def bench_figures(board="slave"):
+    """`ddr bench --json`'s romfs_image_bytes (the image `make romfs` builds) and heap_free_bytes_board_scale:
+    FREE_AFTER_BOOT minus the whole slave's heap use started from the image, at board scale (heap_use)."""
+    with tempfile.TemporaryDirectory(prefix="ddr-romfs-") as tmp:
+        size = build(board, tmp).size
+    used = heap_use("romfs", board)["board_bytes"]
+    return {"romfs_image_bytes": size, "heap_free_bytes_board_scale": FREE_AFTER_BOOT - used}
+
+
+def main(argv=None):
+    """`python -m ddr.romfs [BOARD]`: what `make romfs` runs; `--measure` prints the tables of docs/memory.md."""
+    argv = sys.argv[1:] if argv is None else argv
+    measure = "--measure" in argv
+    argv = [a for a in argv if a != "--measure"]
+    board = argv[0] if argv else "slave"
+    try:
+        if measure:
+            print(report(board))
+            return 0
+        image = build(board)
+        frozen = BUILD / (board + "-frozen-manifest.py")
+        frozen.write_text(frozen_manifest(board))
+    except DdrError as e:
+        print("error: %s" % e, file=sys.stderr)
+        return 1
+    print("%s: %d bytes, %.1f %% of the %d-byte ROMFS partition, %d files"
+          % (image.path.relative_to(ROOT), image.size, 100.0 * image.size / PARTITION_BYTES, PARTITION_BYTES,
+             len(image.entries)))
+    for path, dst in image.fs_files:
+        print("%s: for the board's filesystem, as :%s" % (path.relative_to(ROOT), dst))
+    print("%s: FROZEN_MANIFEST for a 1 MB board's firmware build" % frozen.relative_to(ROOT))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
