@@ -8,10 +8,13 @@ from pathlib import Path
 
 import pytest
 
+from ddr import romfs
+
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware"
-HEAPSIZE = 60000  # docs/memory.md: about 30 KB free on the ESP8266, objects about twice as big on the 64-bit port
-HEAPSIZE_WHOLE = 72000  # the whole slave with its link: measured 51 KB once built; docs/memory.md says what it means
+# The whole slave from .mpy files on the filesystem (not how it ships: ROMFS, tests/test_romfs.py) needs about 54 KB
+# free here, 35 KB at board scale, more than the board has: this bound only catches growth (docs/memory.md).
+HEAPSIZE_WHOLE = 72000
 STUBS = ROOT / ".venv" / "stubs"
 
 
@@ -62,26 +65,24 @@ def test_every_firmware_file_compiles_for_the_esp8266(tmp_path):
         assert code == 0, "%s: %s" % (f, out)
 
 
-def _heap_run(tmp_path, what, heapsize):
-    # the xtensa .mpy files, as they would ship, and minimal stand-ins for machine (built in on the board)
-    for pkg in ("slave", "common"):
-        for f in sorted((FIRMWARE / pkg).glob("*.py")):
-            code, out = _compile(f, tmp_path / pkg / (f.stem + ".mpy"))
-            assert code == 0, out
-    code, out = _compile(ROOT / "tests/upy/board_fakes.py", tmp_path / "board_fakes.mpy", arch=False)
-    assert code == 0, out
-    code, out = run([tool("micropython"), "-X", "heapsize=%d" % heapsize, str(ROOT / "tests/upy/heap_slave.py"), what],
-                    {"MICROPYPATH": str(tmp_path)})
-    assert code == 0, out
-    assert "heap_slave %s: ok" % what in out
+def _heap_run(what, heapsize=None):
+    # the manifest's files compiled by mpy-cross into .mpy, with minimal stand-ins for machine (built in on the board)
+    for name in ("mpy-cross", "micropython"):
+        tool(name)
+    if heapsize is None:  # 30 KB free after boot, at the unix port's scale (x1.55)
+        heapsize = romfs.board_heapsize(romfs.heap_use("mpy", what=what))
+    fig = romfs.heap_use("mpy", what=what, heapsize=heapsize)
+    print("%s from .mpy files at -X heapsize=%d: %s" % (what, heapsize, fig))
+    return fig
 
 
-def test_velocity_loop_runs_inside_the_esp8266_heap_budget(tmp_path):
-    _heap_run(tmp_path, "loop", HEAPSIZE)
+def test_velocity_loop_runs_inside_the_esp8266_heap_budget():
+    # even from .mpy files on the filesystem, the velocity loop alone fits the ~30 KB the board has after boot
+    _heap_run("loop")
 
 
-def test_whole_slave_runs_inside_its_measured_heap(tmp_path):
-    _heap_run(tmp_path, "node", HEAPSIZE_WHOLE)
+def test_whole_slave_runs_inside_its_measured_heap():
+    _heap_run("node", HEAPSIZE_WHOLE)
 
 
 def test_firmware_type_checks_against_the_esp8266_stubs():
