@@ -128,7 +128,7 @@ def frozen_manifest(board="slave", where=BUILD):
     boards without a ROMFS partition (1 MB flash); main.py stays on the filesystem as with ROMFS. Paths are
     relative to `where`, the manifest's folder (manifestfile.py resolves them from there)."""
     base = os.path.relpath(FIRMWARE, where)
-    lines = ["# Generated from firmware/%s/manifest.py by `make romfs`: the port's modules plus the %s's (docs/memory.md)"
+    lines = ["# From firmware/%s/manifest.py by `make romfs`: the port's modules plus the %s's (docs/memory.md)"
              % (board, board), 'include("$(PORT_DIR)/boards/manifest.py")']
     for src, dst in manifest(board):
         if dst in FS_FILES:
