@@ -1,53 +1,108 @@
-# The slave board: PWM, encoder pins and clock from `machine` on the pin map of slave.pins, injected into the logic.
+# The slave board: the boot order, the REPL escape, and `machine`'s PWM, pins, UART and clock injected into the logic.
+#
+# Boot (docs/pins.md, "Boot and the REPL escape"): main.py turns Ctrl-C off, run() sets both motor enables to duty
+# 0, reads the GPIO16 jumper once and, unless it is fitted, takes UART0 from the REPL before anything slow. Only the
+# jumper leads to the REPL; nothing the master sends can (its traffic carries 0x03 bytes, Ctrl-C).
+# This module's top level has no branch, and must keep none: a Ctrl-C that arrived just before main.py turned it off
+# is raised at the first branch the VM takes, and that must lie inside run()'s try.
 import os
 import time
 
 import machine
+import micropython
 
-from slave import app
-from slave.node import SlaveNode
-from slave.store import Store
-from slave.pins import (DIR_L, DIR_R, ENC_L_A, ENC_L_B, ENC_R_A, ENC_R_B, GPIO_IN, HARD_IRQ, MAINTENANCE, PWM_FREQ,
-                        PWM_L, PWM_R)
+from slave.pins import (CPU_HZ, DIR_L, DIR_R, ENC_L_A, ENC_L_B, ENC_R_A, ENC_R_B, GPIO_IN, HARD_IRQ, MAINTENANCE,
+                        PWM_FREQ, PWM_L, PWM_R, UART_BAUD, UART_RXBUF)
 
-def hardware():
-    # Enables first and at duty 0, so a motor cannot twitch while the rest comes up. (The stubs lack the esp8266
-    # port's `duty=` keyword, which machine_pwm.c accepts: a false positive, hence the ignores.)
-    pwm_l = machine.PWM(machine.Pin(PWM_L, machine.Pin.OUT, value=0), freq=PWM_FREQ, duty=0)  # type: ignore[call-arg]
-    pwm_r = machine.PWM(machine.Pin(PWM_R, machine.Pin.OUT, value=0), freq=PWM_FREQ, duty=0)  # type: ignore[call-arg]
+RETRY_MS = 1000  # after a failed start, with the motors off, the node is built again
+
+
+def motors_off():
+    """Both enables at duty 0 and both direction pins low: the first thing the board does. (The stubs lack the
+    esp8266 port's `duty=` keyword, which machine_pwm.c accepts: a false positive, hence the ignores.)"""
     pin = machine.Pin
     return {
-        "clock": time,
-        "port": machine.mem32,
-        "addr": GPIO_IN,
-        "enc_l": (pin(ENC_L_A, pin.IN), pin(ENC_L_B, pin.IN), ENC_L_A, ENC_L_B),
-        "enc_r": (pin(ENC_R_A, pin.IN), pin(ENC_R_B, pin.IN), ENC_R_A, ENC_R_B),
-        "pwm_l": pwm_l,
-        "pwm_r": pwm_r,
+        "pwm_l": machine.PWM(pin(PWM_L, pin.OUT, value=0), freq=PWM_FREQ, duty=0),  # type: ignore[call-arg]
+        "pwm_r": machine.PWM(pin(PWM_R, pin.OUT, value=0), freq=PWM_FREQ, duty=0),  # type: ignore[call-arg]
         "dir_l": pin(DIR_L, pin.OUT, value=0),
         "dir_r": pin(DIR_R, pin.OUT, value=0),
-        "hard": HARD_IRQ,
     }
 
 
-def maintenance_requested(window_ms=3000):
-    """The REPL escape: the GPIO16 jumper, or Ctrl-C during a window at power-up (the REPL is still attached)."""
-    jumper = machine.Pin(MAINTENANCE, machine.Pin.IN)
-    if jumper.value() == 0:
-        return True
-    time.sleep_ms(window_ms)  # Ctrl-C here raises KeyboardInterrupt and leaves the user at the prompt
-    return jumper.value() == 0
+def maintenance_requested():
+    """The REPL escape: the GPIO16 jumper to GND, read once at power-up, with no window and no delay. GPIO16 has
+    neither a pull nor an IRQ of its own: the board carries a 10 k pull-up."""
+    return machine.Pin(MAINTENANCE, machine.Pin.IN).value() == 0
+
+
+def take_uart():
+    """UART0 from the REPL (dupterm slot 1) for the master link, and the CPU at 160 MHz."""
+    os.dupterm(None, 1)
+    machine.freq(CPU_HZ)
+    return machine.UART(0, UART_BAUD, rxbuf=UART_RXBUF, timeout=0)  # timeout 0: readinto returns None at once
+
+
+def hardware(outputs):
+    """The hardware dict slave.app.build takes, around the outputs motors_off() made."""
+    pin = machine.Pin
+    hw = dict(outputs)
+    hw["clock"] = time
+    hw["port"] = machine.mem32
+    hw["addr"] = GPIO_IN  # a long int on the board (above 2**30): made once, here; reads return small ints
+    hw["enc_l"] = (pin(ENC_L_A, pin.IN), pin(ENC_L_B, pin.IN), ENC_L_A, ENC_L_B)
+    hw["enc_r"] = (pin(ENC_R_A, pin.IN), pin(ENC_R_B, pin.IN), ENC_R_A, ENC_R_B)
+    hw["hard"] = HARD_IRQ
+    return hw
+
+
+def start(uart, outputs):
+    """The node on this board's hardware. Its modules are imported here, after the REPL has let go of UART0:
+    importing them is the slow part of the boot."""
+    from slave import app, config
+    from slave.node import SlaveNode
+    from slave.store import Store
+
+    hw = hardware(outputs)
+    pwm = hw["pwm_l"]
+
+    def build(overrides):
+        loop = app.build(hw, overrides)  # raises on a bad configuration, before the frequency changes
+        pwm.freq(config.merged(overrides)["pwm_freq"])  # one frequency, shared by both channels
+        return loop
+
+    return SlaveNode(uart, time, build, Store(os))
+
+
+def serve(node, passes=None):
+    """The main loop: node.poll() as often as the CPU allows, forever (passes None) or `passes` times (tests)."""
+    if passes is None:
+        while True:
+            node.poll()
+    while passes > 0:
+        node.poll()
+        passes -= 1
+
+
+def halt(outputs):
+    outputs["pwm_l"].duty(0)
+    outputs["pwm_r"].duty(0)
 
 
 def run():
-    hw = hardware()
-    if maintenance_requested():
-        return
-    machine.freq(160000000)
-    # UART0 carries the master link from here on: detach the REPL (after the escape window, never in boot.py)
-    uart = machine.UART(0, 115200, rxbuf=256, timeout=0)
-    os.dupterm(None, 1)
-    node = SlaveNode(uart, time, lambda overrides: app.build(hw, overrides), Store(os))
-    poll = node.poll
+    """The slave from power-up. Returns only when the jumper is fitted (main.py then ends at the REPL). Otherwise it
+    neither returns nor raises, since either would stop the main loop with the PWM running and leave an interpreter
+    behind: any failure (a node that cannot be built, a stray KeyboardInterrupt) stops the motors and builds the node
+    again after RETRY_MS. Only SystemExit passes, which nothing in the firmware raises."""
+    outputs = motors_off()  # first: no branch before it, so not even a pending Ctrl-C comes sooner
+    uart = None
     while True:
-        poll()
+        try:
+            if uart is None:
+                if maintenance_requested():
+                    micropython.kbd_intr(3)  # the REPL's Ctrl-C back (main.py turned it off)
+                    return
+                uart = take_uart()
+            serve(start(uart, outputs))
+        except (Exception, KeyboardInterrupt):
+            halt(outputs)
+            time.sleep_ms(RETRY_MS)
