@@ -176,6 +176,7 @@ def faults():
 # passes ---------------------------------------------------------------------------------------------------------
 
 STEP_US = 250  # virtual time between passes: about what an idle pass costs on the board
+MAX_TABLE_PASSES = 600  # of 9000: the passes that run float code (control ticks, TELEMETRY, SET_SPEED) are ~3 %
 COMMANDS = (M.SET_MODE, M.ESTOP, M.SET_GAINS, M.GET_GAINS, M.SET_CONFIG, M.GET_CONFIG)
 
 
@@ -232,18 +233,13 @@ def wheels(step):
         g.drive(14, 1)
 
 
-def scenario(check, node, wanted):
-    """Steps the board's main loop through every phase; check(k) runs pass k. Returns the master, the number of
-    passes, the modes seen, and for the passes wanted(k) selects: (mode before, mode after, control ticks run,
-    frames taken, frames sent)."""
+def scenario(check, node):
+    """Steps the board's main loop through every phase; check(k, m) runs pass k (m: the master). Returns the master,
+    the number of passes and the modes seen."""
     m = Master()
-    labels = {}
     seen = set()
-    loop = node.loop
-    frames0 = 0
     step = 0
     t_ms = -1
-    moving = False
     while True:
         now = time.now_us()
         if now // 1000 != t_ms:
@@ -251,23 +247,15 @@ def scenario(check, node, wanted):
             if t_ms >= END_MS:
                 break
             phases(m, t_ms)
-        moving = node.mode == M.ARMED or node.mode == M.BENCH
-        if moving:
+        if node.mode == M.ARMED or node.mode == M.BENCH:
             wheels(step)
         if gc.mem_free() < 40000:
             gc.collect()
-        ticks = loop.ticks
-        mode = node.mode
-        seen.add(mode)
-        check(step)
-        got = m.receive()
-        frames = node.parser.frames
-        if wanted(step):
-            labels[step] = (mode, node.mode, loop.ticks - ticks, m.sent[frames0:frames], got)
-        frames0 = frames
+        seen.add(node.mode)
+        check(step, m)
         time.advance(STEP_US)
         step += 1
-    return m, step, seen, labels
+    return m, step, seen
 
 
 def passes():
@@ -290,32 +278,45 @@ def passes():
     node = boot()
     census = array("H", bytes(2 * (END_MS * 1000 // STEP_US + 1)))  # made once (growing, it would fragment the heap)
 
-    def measure(k):
+    def measure(k, m):
         gc.disable()
         f0 = gc.mem_free()
         serve(node, 1)
         d = f0 - gc.mem_free()
         gc.enable()
         census[k] = d if d < 65535 else 65535
+        m.receive()
 
-    _, n, _, _ = scenario(measure, node, lambda k: False)
+    _, n, _ = scenario(measure, node)
+    heavy = 0
+    for k in range(n):
+        if census[k]:
+            heavy += 1
+            last = k
+    assert heavy <= MAX_TABLE_PASSES, "%d of %d passes leave objects on the heap (the last: pass %d), beyond what " \
+        "the heap-table check is for: the control ticks, TELEMETRY and SET_SPEED" % (heavy, n, last)
 
     # 2. the same run again from power-up (it is deterministic): the passes that allocated nothing run under
     # heap_lock(), where any allocation raises; the others between two dumps of the heap's allocation table, which
     # tests/test_board_paths.py compares to tell floats (no heap objects on the ESP8266) from anything else
     node = boot()
     locked = [0] * 5
-    records = []
+    tables = [0]
+    frames0 = [0]
 
-    def prove(k):
+    def prove(k, m):
+        mode = node.mode
         if census[k] == 0:
             micropython.heap_lock()
             try:
                 serve(node, 1)
             finally:
                 micropython.heap_unlock()
-            locked[node.mode] += 1
+            locked[mode] += 1
+            m.receive()
+            frames0[0] = node.parser.frames
             return
+        ticks = node.loop.ticks
         gc.collect()
         gc.disable()
         micropython.mem_info(1)
@@ -324,22 +325,24 @@ def passes():
         d = f0 - gc.mem_free()
         micropython.mem_info(1)
         gc.enable()
-        records.append((k, d))
-
-    m, n2, seen, labels = scenario(prove, node, lambda k: census[k] != 0)
-    assert n2 == n <= len(census)
-    for k, d in records:
-        mode, after, ticked, rx, tx = labels[k]
+        tx = m.receive()
+        frames = node.parser.frames
         print("pass %d bytes=%d mode=%s after=%s tick=%d rx=%s tx=%s" % (
-            k, d, NAMES[mode], NAMES[after], ticked, ",".join(str(i) for i in rx), ",".join(str(i) for i in tx)))
+            k, d, NAMES[mode], NAMES[node.mode], node.loop.ticks - ticks,
+            ",".join(str(i) for i in m.sent[frames0[0]:frames]), ",".join(str(i) for i in tx)))
+        frames0[0] = frames
+        tables[0] += 1
+
+    m, n2, seen = scenario(prove, node)
+    assert n2 == n
     assert seen == {M.DISARMED, M.ARMED, M.BENCH, M.FAILSAFE, M.ESTOPPED}, seen
     assert all(locked), locked  # heap_lock() passes in every mode
     assert world.gpio.irq_errors == 0 and world.gpio.served > 100, (world.gpio.irq_errors, world.gpio.served)
     assert m.acks(M.SET_MODE) == [M.OK, M.OK, M.OK] and m.acks(M.ESTOP) == [], m.got[:5]
     assert node.crashes == 0 and world.line.dropped == 0
     print("board_run passes: ok; %d passes, %d under heap_lock (by mode %s: %s), %d through the heap table; "
-          "%d encoder callbacks" % (n, sum(locked), "/".join(NAMES), "/".join(str(n) for n in locked),
-                                    len(records), world.gpio.served))
+          "%d encoder callbacks" % (n, sum(locked), "/".join(NAMES), "/".join(str(c) for c in locked), tables[0],
+                                    world.gpio.served))
 
 
 {"escape": escape, "traffic": traffic, "faults": faults, "passes": passes}[MODE]()
