@@ -5,6 +5,8 @@
 #   clamp:  dI/dt = ki*e, except while saturated with e pushing further into saturation (conditional integration)
 #   static: dI/dt = ki*e + awc_gain*(u - v), a static gain on the saturation excess fed back into the integrator
 #           (back-calculation with awc_gain = 1/Tt; docs/anti-windup.md maps it to the dissertation's form).
+# Whatever the mode, I stays within +-INTEGRAL_LIMIT times the duty limit, and a non-finite v or I (a NaN or an
+# infinity from anywhere) sets `fault`, zeroes the state and outputs 0 until reset(): the wheel then coasts.
 try:
     from micropython import const
 except ImportError:
@@ -15,6 +17,9 @@ AWC_NONE = const(0)
 AWC_CLAMP = const(1)
 AWC_STATIC = const(2)
 AWC_NAMES = ("none", "clamp", "static")
+# |I| <= INTEGRAL_LIMIT * the duty limit: four times the duty limit, so that even without anti-windup
+# (awc none) the integrator cannot run away or lose its resolution in 30-bit floats
+INTEGRAL_LIMIT = 4.0
 
 
 def awc_from_name(name):
@@ -33,10 +38,12 @@ class PI:
         self.awc_gain = awc_gain  # 1/s
         self.out_min = out_min
         self.out_max = out_max
+        self.i_max = INTEGRAL_LIMIT * (out_max if out_max > -out_min else -out_min)  # duty
         self.integral = 0.0  # duty
         self.unsaturated = 0.0  # v, duty
         self.output = 0.0  # u = sat(v), duty
         self.saturated = False
+        self.fault = False  # a non-finite value was seen: output 0 until reset()
         self._error = 0.0
 
     def reset(self):
@@ -44,16 +51,21 @@ class PI:
         self.unsaturated = 0.0
         self.output = 0.0
         self.saturated = False
+        self.fault = False
         self._error = 0.0
+
+    def _bound(self, i):
+        m = self.i_max
+        return m if i > m else (-m if i < -m else i)
 
     def enable(self, output, error):
         """Bumpless start: seed the integrator so that the first output equals the duty already applied."""
-        self.integral = output - self.kp * error
+        self.integral = self._bound(output - self.kp * error)
         self._error = error
 
     def set_gains(self, kp, ki, awc_gain):
         """Change gains at run time without a step in the output (the P change is absorbed by the integrator)."""
-        self.integral += (self.kp - kp) * self._error
+        self.integral = self._bound(self.integral + (self.kp - kp) * self._error)
         self.kp = kp
         self.ki = ki
         self.awc_gain = awc_gain
@@ -61,21 +73,40 @@ class PI:
     def update(self, setpoint, measured, dt):
         e = setpoint - measured
         v = self.kp * e + self.integral
+        if v - v != 0.0:  # NaN or infinity (both give NaN here; every finite v gives exactly 0)
+            return self._fault()
         u = v
         if u > self.out_max:
             u = self.out_max
         elif u < self.out_min:
             u = self.out_min
         awc = self.awc
+        i = self.integral
         if awc == AWC_STATIC:
-            self.integral += (self.ki * e + self.awc_gain * (u - v)) * dt
+            g = self.awc_gain * dt
+            if g > 1.0:  # a late tick: feed back at most the whole excess, never overcorrect past the limit
+                g = 1.0
+            i += self.ki * e * dt + g * (u - v)
         elif awc == AWC_CLAMP:
             if not ((v > self.out_max and e > 0) or (v < self.out_min and e < 0)):
-                self.integral += self.ki * e * dt
+                i += self.ki * e * dt
         else:
-            self.integral += self.ki * e * dt
+            i += self.ki * e * dt
+        m = self.i_max
+        if i > m:
+            i = m
+        elif i < -m:
+            i = -m
+        elif i != i:
+            return self._fault()
+        self.integral = i
         self._error = e
         self.unsaturated = v
         self.output = u
         self.saturated = u != v
         return u
+
+    def _fault(self):
+        self.reset()
+        self.fault = True
+        return 0.0

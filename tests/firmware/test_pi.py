@@ -1,5 +1,6 @@
-# PI controller: the three anti-windup modes under saturation and recovery, limits, bumpless changes.
-from slave.pi import AWC_CLAMP, AWC_NONE, AWC_STATIC, PI, awc_from_name
+# PI controller: the three anti-windup modes under saturation and recovery, limits, bumpless changes, the
+# integrator's bound and what a non-finite value does.
+from slave.pi import AWC_CLAMP, AWC_NONE, AWC_STATIC, INTEGRAL_LIMIT, PI, awc_from_name
 
 DT = 0.01
 
@@ -23,10 +24,53 @@ def test_output_is_clipped_to_the_limits():
     assert pi.update(-5.0, 0.0, DT) == -1023.0
 
 
-def test_no_antiwindup_integrates_without_bound():
+def test_no_antiwindup_integrates_up_to_the_integrator_bound():
     pi = PI(50.0, 500.0, AWC_NONE)
-    saturate(pi, 1.0)
-    assert abs(pi.integral - 5000.0) < 1e-6  # ki * e * t
+    saturate(pi, 0.5)
+    assert abs(pi.integral - 2500.0) < 1e-6  # ki * e * t
+    saturate(pi, 10.0)
+    assert pi.integral == INTEGRAL_LIMIT * 1023.0 == pi.i_max  # never runs away
+    saturate(pi, 10.0, -10.0)
+    assert pi.integral == -pi.i_max
+
+
+def test_the_bound_follows_the_duty_limit():
+    pi = PI(50.0, 500.0, AWC_NONE, out_min=-400.0, out_max=400.0)
+    saturate(pi, 10.0)
+    assert pi.integral == INTEGRAL_LIMIT * 400.0
+
+
+def test_a_non_finite_value_faults_and_outputs_zero_until_reset():
+    nan = float("nan")
+    inf = float("inf")
+    for setpoint, measured in ((nan, 0.0), (5.0, nan), (inf, 0.0), (5.0, -inf), (inf, inf)):
+        for awc in (AWC_NONE, AWC_CLAMP, AWC_STATIC):
+            pi = PI(40.0, 400.0, awc, 30.0)
+            pi.update(5.0, 0.0, DT)
+            assert pi.update(setpoint, measured, DT) == 0.0
+            assert pi.fault and pi.integral == 0.0 and pi.output == 0.0
+            pi.reset()
+            assert not pi.fault
+            assert pi.update(5.0, 0.0, DT) == 200.0
+
+
+def test_a_non_finite_integral_faults():
+    pi = PI(40.0, 400.0, AWC_STATIC, 30.0)
+    pi.integral = float("nan")
+    assert pi.update(1.0, 0.0, DT) == 0.0 and pi.fault
+    pi = PI(40.0, 400.0, AWC_NONE)
+    assert pi.update(1.0, 0.0, float("nan")) == 0.0  # v was finite, the integral it would leave is not
+    assert pi.fault and pi.integral == 0.0
+
+
+def test_static_awc_never_overcorrects_even_on_a_late_tick():
+    # awc_gain * dt above 1 would push the integral past the limit, flipping the excess's sign (and above 2 grow it)
+    pi = PI(10.0, 0.0, AWC_STATIC, 100.0)
+    pi.integral = 3000.0
+    pi.update(0.0, 0.0, 0.05)  # a tick 5x late: awc_gain * dt = 5, fed back as 1
+    assert pi.integral == 1023.0
+    pi.update(0.0, 0.0, 0.05)
+    assert pi.integral == 1023.0 and pi.output == 1023.0
 
 
 def test_clamp_freezes_the_integral_while_pushing_into_saturation():

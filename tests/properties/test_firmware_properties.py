@@ -72,8 +72,11 @@ def test_static_awc_keeps_the_integrator_bounded_under_sustained_saturation(kp, 
     pi = PI(kp, ki, AWC_STATIC, kb, -1023.0, 1023.0)
     for _ in range(3000):
         pi.update(e, 0.0, 0.01)
-    # equilibrium: kb * (v - u) = ki * e, so v cannot exceed 1023 + ki * e / kb (plus nothing when unsaturated)
-    assert pi.unsaturated <= 1023.0 + ki * e / kb + 1e-6 * (1.0 + ki * e / kb)
+    # equilibrium: kb * (v - u) = ki * e, so v cannot exceed 1023 + ki * e / kb (plus nothing when unsaturated),
+    # unless the integrator's own bound keeps it from cancelling a P term beyond that
+    top = max(1023.0 + ki * e / kb, kp * e - pi.i_max)
+    assert pi.unsaturated <= top + 1e-6 * (1.0 + top)
+    assert abs(pi.integral) <= pi.i_max
 
 
 @settings(max_examples=200, deadline=None)
