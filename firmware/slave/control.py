@@ -2,6 +2,12 @@
 import math
 
 TWO_PI = 2.0 * math.pi
+# Parking (docs/anti-windup.md): at a zero setpoint, once the wheel has stood still with a small duty for
+# PARK_HOLD_US, the loop coasts the motor and clears the integrator instead of humming in the dead-zone; a non-zero
+# setpoint, or the wheel moving, resumes the loop from a clear integrator (as from rest).
+PARK_SPEED_RAD_S = 1.0  # |speed| at or below: stopped (x1 counts at 100 Hz over the 2-tick average: 0.8 rad/s a count)
+PARK_DUTY = 150  # |duty| at or below: not holding anything (the placeholder motor's dead-zone is 82)
+PARK_HOLD_US = 150000
 
 
 class Wheel:
@@ -21,6 +27,8 @@ class Wheel:
         self.setpoint = 0.0  # rad/s
         self.speed = 0.0  # rad/s, estimated
         self.enabled = True
+        self.parked = False  # coasting at a zero setpoint, PI cleared (see PARK_*)
+        self._still_us = 0  # how long the wheel has stood still at a zero setpoint with a small duty
         self._rad_per_count = TWO_PI / decoder.counts_per_rev
         self._last = decoder.count
         self._fast_prev = 0.0
@@ -34,10 +42,36 @@ class Wheel:
         self._last = raw
         if self.use_hint and dt_us > 0:
             self._update_hint(delta * self._rad_per_count * 1e6 / dt_us)
-        self.speed = self.estimator.update(self.sign * raw, dt_us)
+        speed = self.estimator.update(self.sign * raw, dt_us)
+        self.speed = speed
         if not self.enabled:
+            self.parked = False
+            self._still_us = 0
             return
-        duty = self.pi.update(self.setpoint, self.speed, dt_us * 1e-6)
+        pi = self.pi
+        if pi.fault:  # a non-finite value: coast until the PI is reset (the node re-arms or stops)
+            self.motor.coast()
+            return
+        setpoint = self.setpoint
+        if setpoint == 0.0 and -PARK_SPEED_RAD_S <= speed <= PARK_SPEED_RAD_S:
+            if self.parked:
+                return
+            if -PARK_DUTY <= pi.output <= PARK_DUTY:
+                self._still_us += dt_us
+                if self._still_us >= PARK_HOLD_US:
+                    self.parked = True
+                    pi.reset()
+                    self.motor.coast()
+                    return
+            else:
+                self._still_us = 0
+        else:
+            self.parked = False
+            self._still_us = 0
+        duty = pi.update(setpoint, speed, dt_us * 1e-6)
+        if pi.fault:
+            self.motor.coast()
+            return
         self.motor.set_duty(duty)
 
     def _update_hint(self, fast):
@@ -59,6 +93,8 @@ class Wheel:
         self.setpoint = 0.0
         self.pi.reset()
         self.motor.coast()
+        self.parked = False
+        self._still_us = 0
 
 
 class VelocityLoop:

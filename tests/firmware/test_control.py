@@ -1,6 +1,14 @@
-# The velocity loop's schedule: ticks when due, counts overruns and lateness, survives the ticks_us wrap.
-from sim.hal import SimClock
-from slave.control import VelocityLoop
+# The velocity loop's schedule: ticks when due, counts overruns and lateness, survives the ticks_us wrap; one wheel's
+# loop: parking at a zero setpoint (docs/anti-windup.md) and coasting on a non-finite value.
+from rig import decoder
+from sim.hal import GpioPort, PwmBank, SimClock, SimPin, SimPWM
+from slave.control import PARK_DUTY, PARK_HOLD_US, VelocityLoop, Wheel
+from slave.motor import Motor
+from slave.pi import AWC_STATIC, PI
+from slave.speed import MovingAverage
+
+TICK_US = 10000
+HOLD_TICKS = PARK_HOLD_US // TICK_US
 
 
 class CountingWheel:
@@ -76,3 +84,88 @@ def test_setpoints_and_stop():
     assert wheels[0].setpoint == 3.0 and wheels[1].setpoint == -2.0
     loop.stop()
     assert wheels[0].setpoint == 0.0
+
+
+def wheel_rig(kp=51.9, ki=865.0):
+    dec, drv = decoder(1)
+    port = GpioPort()
+    motor = Motor(SimPWM(PwmBank(), SimPin(port, 13, SimPin.OUT, 0)), SimPin(port, 0, SimPin.OUT, 0))
+    w = Wheel(dec, MovingAverage(dec.counts_per_rev, 2), PI(kp, ki, AWC_STATIC, 30.0), motor, use_hint=False)
+    return w, drv, motor
+
+
+def ticks(w, n, drv=None, counts_per_tick=0):
+    for _ in range(n):
+        if counts_per_tick:
+            drv.steps(4 * counts_per_tick)  # x1: one count per four quarter-cycles
+        w.update(TICK_US)
+
+
+def test_a_wheel_standing_still_at_zero_parks_after_the_hold():
+    w, drv, motor = wheel_rig()
+    w.pi.integral = 60.0  # what the integrator leaves in the dead-zone: the motor hums, the wheel does not turn
+    ticks(w, HOLD_TICKS - 1)
+    assert motor.duty == 60 and not w.parked
+    ticks(w, 1)
+    assert w.parked and motor.duty == 0 and w.pi.integral == 0.0
+    ticks(w, 50)
+    assert w.parked and motor.duty == 0
+
+
+def test_a_parked_wheel_resumes_at_once_from_a_clear_integrator():
+    w, drv, motor = wheel_rig()
+    w.pi.integral = 60.0
+    ticks(w, HOLD_TICKS + 5)
+    w.setpoint = 10.0
+    ticks(w, 1)
+    fresh, _, _ = wheel_rig()
+    fresh.setpoint = 10.0
+    ticks(fresh, 1)
+    assert not w.parked and motor.duty == fresh.motor.duty == 519  # as from rest: kp * e, no stale integral
+
+
+def test_a_wheel_holding_a_real_duty_is_not_parked():
+    w, drv, motor = wheel_rig()
+    w.pi.integral = PARK_DUTY + 50.0  # holding against a load (or stalled): not a hum, the loop keeps it
+    ticks(w, 5 * HOLD_TICKS)
+    assert not w.parked and motor.duty == PARK_DUTY + 50
+
+
+def test_a_parked_wheel_that_starts_moving_is_controlled_again():
+    w, drv, motor = wheel_rig()
+    ticks(w, HOLD_TICKS + 1)
+    assert w.parked
+    ticks(w, 1, drv, 1)  # pushed: one count a tick is 1.6 rad/s; the 2-tick average sees 0.8 first
+    assert w.parked
+    ticks(w, 1, drv, 1)
+    assert not w.parked and motor.duty < 0  # braking towards zero
+
+
+def test_a_non_zero_setpoint_never_parks():
+    w, drv, motor = wheel_rig(kp=0.0, ki=0.0)  # no drive at all, so the wheel stays still
+    w.setpoint = 0.01
+    ticks(w, 5 * HOLD_TICKS)
+    assert not w.parked
+
+
+def test_a_non_finite_value_coasts_the_wheel_until_the_pi_is_reset():
+    w, drv, motor = wheel_rig()
+    w.setpoint = 10.0
+    ticks(w, 3)
+    assert motor.duty > 0
+    w.pi.integral = float("nan")
+    ticks(w, 1)
+    assert w.pi.fault and motor.duty == 0
+    ticks(w, 20)
+    assert motor.duty == 0  # latched: nothing drives the motor until someone resets the loop
+    w.pi.reset()
+    ticks(w, 1)
+    assert motor.duty > 0
+
+
+def test_a_disabled_wheel_neither_drives_nor_parks():
+    w, drv, motor = wheel_rig()
+    w.enabled = False
+    w.setpoint = 10.0
+    ticks(w, 3 * HOLD_TICKS)
+    assert motor.duty == 0 and not w.parked
