@@ -7,6 +7,23 @@
 
 DEFAULT_GAINS = {"kp": 51.9, "ki": 865.0, "awc_gain": 30.0}
 
+# Safe settings: the slave accepts only gains and estimator settings under which its discrete loop stays stable and
+# well damped on every motor it admits, whoever sends them. The analysis behind the numbers (the linear loop tick
+# by tick: PI, estimator, zero-order-hold motor, the duty applied after the tick's computation) is ddr.stability's
+# loop_matrix; docs/anti-windup.md ("Safe settings") has the tables and tests/properties/test_gain_safety.py checks
+# every bound against it. Admissible motor: first order, K 0.037..0.083 rad/s per duty and tau 0.067..0.15 s (the
+# placeholder's 0.055 and 0.1 within a factor 1.5 either way), any dead-zone (it only lowers the gain); the duty
+# goes out 0 to half a tick after the counts are read; any loop rate from 100 to 200 Hz. Criterion: for all of
+# those, every closed-loop pole lies inside the unit circle with a damping ratio of at least 0.1 (a ringing mode
+# at least halves every cycle). Identified motors outside that range: re-derive (docs/anti-windup.md says how).
+AWC_DT_MAX = 1.0  # awc_gain * dt: beyond 1 the back-calculation overshoots the limit (the excess flips sign every
+#                   tick), beyond 2 it diverges; at or below 1 the excess decays monotonically
+MA_LAG_HZ = 100  # (ma_window - 1) * MA_LAG_HZ <= loop_hz: averages of at most 2 ticks at 100 Hz, 3 at 200 Hz
+PLL_BW_MIN = 0.45  # pll_bandwidth >= PLL_BW_MIN * loop_hz (and below loop_hz / 2, the tracking loop's own limit)
+KP_MAX = 55.0  # duty per rad/s, either estimator
+# ki <= min(KI_MAX, KI_AT_KP0 + KI_PER_KP * kp) in duty per rad, per estimator: (KI_MAX, KI_AT_KP0, KI_PER_KP)
+KI_BOUNDS = {"ma": (1250.0, 280.0, 30.0), "pll": (650.0, 150.0, 15.0)}
+
 DEFAULTS = {
     "decode": 1,  # 4, 2 or 1 (docs/encoders.md: x1 is the finest mode that loses nothing at top speed)
     "direction_hint": True,
@@ -14,7 +31,7 @@ DEFAULTS = {
     "hint_off_rad_s": 4.0,
     "estimator": "ma",  # "ma" (the dissertation's moving average) or "pll" (tracking loop); docs/anti-windup.md
     "ma_window": 2,
-    "pll_bandwidth": 30.0,  # rad/s; must stay below loop_hz / 2
+    "pll_bandwidth": 45.0,  # rad/s; PLL_BW_MIN * loop_hz up to loop_hz / 2
     "loop_hz": 100,
     "awc": "static",
     "duty_limit": 1023,
@@ -52,6 +69,13 @@ def check(cfg):
         raise ValueError("pll_bandwidth must be below loop_hz / 2")
     if not 1 <= cfg["ma_window"] <= 50:
         raise ValueError("ma_window must be 1 to 50")
+    est = cfg["estimator"]
+    hz = cfg["loop_hz"]
+    if est == "ma" and (cfg["ma_window"] - 1) * MA_LAG_HZ > hz:
+        raise ValueError("ma_window must be at most %d at %d Hz (a longer average destabilises the loop)"
+                         % (1 + hz // MA_LAG_HZ, hz))
+    if est == "pll" and cfg["pll_bandwidth"] < PLL_BW_MIN * hz:
+        raise ValueError("pll_bandwidth must be %g to %g rad/s at %d Hz" % (PLL_BW_MIN * hz, 0.5 * hz, hz))
     if cfg["awc"] not in ("none", "clamp", "static"):
         raise ValueError("awc must be none, clamp or static")
     if not 0 < cfg["duty_limit"] <= 1023:
@@ -63,7 +87,25 @@ def check(cfg):
     if not cfg["hint_off_rad_s"] < cfg["hint_on_rad_s"]:
         raise ValueError("hint_off_rad_s must be below hint_on_rad_s")
     for side in ("gains_l", "gains_r"):
-        g = cfg[side]
-        for k in ("kp", "ki", "awc_gain"):
-            if k not in g or g[k] < 0:
-                raise ValueError(side + "." + k + " must be given and >= 0")
+        check_gains(side, cfg[side], est, hz)
+
+
+def check_gains(name, g, estimator, loop_hz):
+    """Raises ValueError, naming `name`.key, unless g ({"kp", "ki", "awc_gain"}) lies in the safe region for this
+    estimator and loop rate (the bounds above). NaN and infinities fail every comparison, so they are refused too."""
+    for k in ("kp", "ki", "awc_gain"):
+        if k not in g or not g[k] >= 0:
+            raise ValueError(name + "." + k + " must be given and >= 0")
+    kp = g["kp"]
+    if not kp <= KP_MAX:
+        raise ValueError("%s.kp must be at most %g duty per rad/s" % (name, KP_MAX))
+    ki_max, ki_0, ki_per_kp = KI_BOUNDS[estimator]
+    top = ki_0 + ki_per_kp * kp
+    if top > ki_max:
+        top = ki_max
+    if not g["ki"] <= top:
+        raise ValueError("%s.ki must be at most %g duty per rad with kp %g and the %s estimator" % (
+            name, top, kp, estimator))
+    if not g["awc_gain"] <= AWC_DT_MAX * loop_hz:
+        raise ValueError("%s.awc_gain must be at most %g /s at %d Hz (awc_gain * dt <= %g)" % (
+            name, AWC_DT_MAX * loop_hz, loop_hz, AWC_DT_MAX))

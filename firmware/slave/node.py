@@ -74,7 +74,7 @@ class SlaveNode:
         self.crashes = 0
         self.seq_gap = 0
         self.duplicates = 0
-        self.last_err = 0
+        self.last_err = ERR_DEFAULTS if self.flags & M.FLAG_CONFIG_DEFAULTS else 0  # HEARTBEAT says it from boot
         self.errors = 0
         self._err_pending = ERR_DEFAULTS if self.flags & M.FLAG_CONFIG_DEFAULTS else 0
         self._err_detail = 0
@@ -248,6 +248,13 @@ class SlaveNode:
             return M.BAD_STATE
         side, kp, ki, awc = v
         if side > 2 or not all(0 <= g < (1 << 30) for g in (kp, ki, awc)):
+            return M.BAD_ARG
+        ov = self.overrides  # the gains must be safe with the estimator and loop rate they will run with
+        try:
+            config_mod.check_gains("gains", gains_from_e4((kp, ki, awc)),
+                                   ov.get("estimator", config_mod.DEFAULTS["estimator"]),
+                                   ov.get("loop_hz", config_mod.DEFAULTS["loop_hz"]))
+        except ValueError:
             return M.BAD_ARG
         for s in ((0, 1) if side == 2 else (side,)):
             name = "lr"[s]

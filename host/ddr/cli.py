@@ -90,7 +90,26 @@ def _sim_config(args, gains_file=None):
                 gains[key] = getattr(args, key)
         if gains != config.DEFAULT_GAINS:
             cfg["gains_" + side] = gains
+    _check_gains(args, cfg)
     return cfg
+
+
+def _check_gains(args, cfg):
+    """The gains must be ones the slave would accept: slave.config's own check (stable, damped, awc_gain * dt <= 1
+    with this estimator and loop rate), so a run never starts from settings the firmware refuses."""
+    from slave import config
+
+    try:
+        config.merged(cfg)
+    except ValueError as exc:
+        if not str(exc).startswith("gains_"):
+            return  # not about the gains: the simulator names it
+        given = ["--%s %g" % (k.replace("_", "-"), getattr(args, k)) for k in ("kp", "ki", "awc_gain")
+                 if getattr(args, k) is not None]
+        what = " ".join(given) if given else ("the gains in " + args.gains if args.gains else "the default gains")
+        verb = "is" if len(given) == 1 else "are"
+        raise DdrError("%s %s outside the slave's safe settings: %s; see docs/anti-windup.md" % (what, verb, exc)) \
+            from None
 
 
 def cmd_sim_run(args):

@@ -5,14 +5,17 @@
 #    saturation, dead-zone, speed bound, x1 count quantisation, the firmware's own PI and moving average), cost =
 #    IAE of a saturating and an unsaturated step + a penalty on overshoot beyond 2 %. 3. The AWC gain by a sweep on
 #    the saturating step and the windup scenario. 4. Position-loop starting gains from the wheel-speed bound.
+# Every design stays inside the slave's safe settings (slave.config.check_gains, docs/anti-windup.md): tune never
+# emits gains the firmware would refuse.
 import math
 
 import numpy as np
 from scipy import optimize
 
-from ddr import hwmodel, metrics
+from ddr import hwmodel, metrics, stability
 from ddr import models as model_files
 from ddr.errors import DdrError
+from slave import config as slave_config
 from slave.pi import AWC_NONE, AWC_STATIC, PI
 from slave.speed import MovingAverage
 
@@ -21,6 +24,20 @@ WHEEL_BASE_M = 0.150
 LOOP_HZ = 100
 CPR = 390  # x1 decoding
 WINDOW = 2  # the firmware's moving average
+
+
+def firmware_refusal(kp, ki, awc_gain):
+    """None when the slave takes these gains (as SET_GAINS carries them, x 10^-4) with its default estimator and
+    loop rate, else its reason: slave.config's own check, so tune can never emit what the slave would refuse."""
+    if not all(math.isfinite(v) for v in (kp, ki, awc_gain)):
+        return "the gains must be finite numbers"
+    scale = model_files.SCALE
+    g = {"kp": round(kp * scale) / scale, "ki": round(ki * scale) / scale, "awc_gain": round(awc_gain * scale) / scale}
+    try:
+        slave_config.check_gains("gains", g, "ma", LOOP_HZ)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 def zeta_from_overshoot(percent):
@@ -138,6 +155,10 @@ def tune_side(model, zeta=0.9, wn=None, settling=None, overshoot=None, do_optimi
     method = "pole placement"
     if wn is not None:
         kp, ki = pole_placement(K, tau, zeta, wn)
+        why = firmware_refusal(kp, ki, 0.0)
+        if why:
+            raise DdrError("the design (kp %.4g, ki %.4g) is outside the slave's safe settings: %s; try a lower "
+                           "--wn or a longer --settling" % (kp, ki, why))
     else:
         # twice as fast as the open loop, or the fastest of halvings from there that settles on the model; for a
         # lightly damped second-order motor (not the first-order one the formula assumes) an integral-dominant PI
@@ -152,14 +173,18 @@ def tune_side(model, zeta=0.9, wn=None, settling=None, overshoot=None, do_optimi
                 wc = model["wn"] / div
                 candidates.append(("integral-dominant", wc / (2.0 * model["wn"] * K), wc / K, wc))
         for method, kp, ki, wn in candidates:
-            if all(settles(sim, kp, ki, 2.0 * ki / kp, f * wmax) for f in (0.9, 0.3)):
+            if firmware_refusal(kp, ki, 0.0) is None and all(
+                    settles(sim, kp, ki, 2.0 * ki / kp, f * wmax) for f in (0.9, 0.3)):
                 break
         else:
-            raise DdrError("no design settles on this model: give --zeta/--wn or --settling/--overshoot")
+            raise DdrError("no design within the slave's safe settings settles on this model: give --zeta/--wn or "
+                           "--settling/--overshoot")
     theory = {"kp": kp, "ki": ki, "method": method}
     awc_gain = 2.0 * ki / kp
     if do_optimize:
         def cost(x):
+            if firmware_refusal(math.exp(x[0]), math.exp(x[1]), 0.0):
+                return 1e9  # outside the slave's safe settings: never a candidate
             return design_cost(sim, math.exp(x[0]), math.exp(x[1]), awc_gain, wmax)[0]
 
         sol = optimize.minimize(cost, [math.log(kp), math.log(ki)], method="Nelder-Mead",
@@ -167,14 +192,14 @@ def tune_side(model, zeta=0.9, wn=None, settling=None, overshoot=None, do_optimi
         kp, ki = math.exp(sol.x[0]), math.exp(sol.x[1])
     # the AWC gain: sweep, on the saturating step and windup recovery together
     sweep = []
-    for g in np.geomspace(2.0, 100.0, 15):
+    for g in np.geomspace(2.0, slave_config.AWC_DT_MAX * LOOP_HZ, 15):  # 100 /s at 100 Hz: awc_gain * dt <= 1
         c, over = design_cost(sim, kp, ki, float(g), wmax)
         sweep.append((float(g), c + windup_iae(sim, kp, ki, AWC_STATIC, float(g), wmax), over))
     awc_gain = min(sweep, key=lambda r: r[1])[0]
-    limit = (1 << 30) / 1e4  # what SET_GAINS can carry
-    if not all(math.isfinite(g) and 0 <= g < limit for g in (kp, ki, awc_gain)):
-        raise DdrError("the design needs gains beyond what the slave takes (0 to %.0f): kp %.4g, ki %.4g; "
-                       "try a lower --wn" % (limit, kp, ki))
+    why = firmware_refusal(kp, ki, awc_gain)
+    if why:
+        raise DdrError("the design (kp %.4g, ki %.4g, awc_gain %.4g) is outside the slave's safe settings: %s; "
+                       "try a lower --wn" % (kp, ki, awc_gain, why))
     for frac in (0.9, 0.3):
         if not settles(sim, kp, ki, awc_gain, frac * wmax):
             raise DdrError("the design does not settle on this model (step to %.0f %% of top speed): kp %.4g, "
@@ -188,6 +213,7 @@ def tune_side(model, zeta=0.9, wn=None, settling=None, overshoot=None, do_optimi
         "design": {"zeta": zeta, "wn": wn, "theory": theory, "optimized": do_optimize,
                    "step_0.9_overshoot_percent": st_over, "step_0.9_iae": st_iae,
                    "no_awc_overshoot_percent": none_over, "no_awc_iae": none_iae,
+                   "plant_in_safe_range": stability.plant_in_safe_range(model),
                    "awc_sweep": [(round(g, 3), round(c, 4)) for g, c, _ in sweep]},
     }
 

@@ -127,13 +127,13 @@ def test_sequence_gaps_are_counted():
 def test_gains_are_bit_exact_and_survive_a_reboot(tmp_path):
     path = str(tmp_path / "slave.json")
     h = SimHost(store_path=path)
-    assert h.request(M.SET_GAINS, (1, 123457, 7654321, 99)) == M.OK
+    assert h.request(M.SET_GAINS, (1, 123457, 3654321, 99)) == M.OK
     h.send(M.GET_GAINS, (1,))
     h.step(2)
-    assert h.peer.latest[M.GAINS].values == (1, 123457, 7654321, 99)
+    assert h.peer.latest[M.GAINS].values == (1, 123457, 3654321, 99)
     assert h.node.loop.wheels[1].pi.kp == 12.3457
     again = SimHost(store_path=path)
-    assert again.node.gains_e4["r"] == [123457, 7654321, 99]
+    assert again.node.gains_e4["r"] == [123457, 3654321, 99]
     assert not again.node.flags & M.FLAG_CONFIG_DEFAULTS
 
 
@@ -257,3 +257,69 @@ def test_settings_with_a_valid_checksum_but_wrong_types_mean_defaults(tmp_path):
     Store(os, path).save({"loop_hz": "fast"}, {"l": [1, 2, 3], "r": [1, 2, 3]})
     h = SimHost(store_path=path)
     assert h.node.flags & M.FLAG_CONFIG_DEFAULTS and h.node.loop.period_us == 10000
+
+
+def test_gains_outside_the_safe_settings_are_refused_and_not_applied(tmp_path):
+    path = str(tmp_path / "slave.json")
+    h = SimHost(store_path=path)
+    before = dict(h.node.gains_e4)
+    for bad in ((2, 519000, 8650000, 10 ** 9 - 1),  # the awc 10^5 /s: awc_gain * dt far above 1
+                (0, 550001, 0, 0),  # kp just above 55
+                (1, 100000, 5800001, 0),  # ki just above 280 + 30 kp at kp 10
+                (2, 0, 2800001, 0)):  # integral only, just above 280
+        assert h.request(M.SET_GAINS, bad) == M.BAD_ARG, bad
+    assert h.node.gains_e4 == before and h.node.loop.wheels[0].pi.awc_gain == 30.0
+    assert h.request(M.SET_GAINS, (2, 550000, 12500000, 1000000)) == M.OK  # the corner itself is safe
+    assert SimHost(store_path=path).node.gains_e4["l"] == [550000, 12500000, 1000000]
+
+
+def test_a_config_change_is_refused_when_the_gains_would_not_be_safe_with_it():
+    h = SimHost()
+    # the PLL at 100 Hz needs ki <= 650 at kp 51.9: the default gains stay with the moving average
+    assert h.request(M.SET_CONFIG, (1, 1, 2, 100, 2, 450, 1023, 0)) == M.BAD_ARG
+    assert h.request(M.SET_CONFIG, (1, 0, 3, 100, 2, 450, 1023, 0)) == M.BAD_ARG  # a 3-tick average at 100 Hz
+    assert h.request(M.SET_GAINS, (2, 300000, 5000000, 300000)) == M.OK
+    assert h.request(M.SET_CONFIG, (1, 1, 2, 100, 2, 450, 1023, 0)) == M.OK
+    assert h.request(M.SET_GAINS, (2, 519000, 8650000, 300000)) == M.BAD_ARG  # and now the PLL's bounds apply
+
+
+def test_stored_gains_outside_the_safe_settings_mean_defaults(tmp_path):
+    from slave.store import Store
+    import os
+
+    path = str(tmp_path / "slave.json")
+    Store(os, path).save({}, {"l": [519000, 8650000, 10 ** 9], "r": [519000, 8650000, 300000]})
+    h = SimHost(store_path=path)
+    assert h.node.flags & M.FLAG_CONFIG_DEFAULTS
+    assert h.node.loop.wheels[0].pi.awc_gain == 30.0
+
+
+def test_last_err_says_defaults_from_the_first_heartbeat(tmp_path):
+    path = tmp_path / "slave.json"
+    path.write_text("garbage")
+    h = SimHost(store_path=str(path))
+    assert h.node.last_err == 2
+    h.run(0.2)
+    beats = [m.values for m in h.peer.inbox if m.name == "HEARTBEAT"]
+    assert beats and all(b[3] == 2 for b in beats)
+    assert [m.values[0] for m in h.peer.inbox if m.name == "ERROR"] == [2]
+    assert h.request(M.SET_GAINS, (2, 519000, 8650000, 300000)) == M.OK  # writes a valid file
+    assert SimHost(store_path=str(path)).node.last_err == 0
+
+
+def test_an_armed_wheel_at_zero_speed_parks_instead_of_humming():
+    h = armed()
+    h.run(0.5, every=0.02, each=lambda t: h.send(M.SET_SPEED, (2000, -2000, 300)))
+    assert min(abs(d) for d in duties(h)) > 200
+    seen = []
+
+    def stop_and_watch(t):
+        h.send(M.SET_SPEED, (0, 0, 300))
+        seen.append(duties(h))
+
+    h.run(1.5, every=0.02, each=stop_and_watch)
+    assert all(w.parked for w in h.node.loop.wheels)
+    assert all(d == [0, 0] for d in seen[-50:])  # the last second: motors off, not a hum
+    assert all(abs(p.omega) < 0.5 for p in h.sim.plants)
+    h.run(0.5, every=0.02, each=lambda t: h.send(M.SET_SPEED, (2000, -2000, 300)))  # resumes at once
+    assert abs(h.sim.plants[0].omega - 20.0) < 1.5 and abs(h.sim.plants[1].omega + 20.0) < 1.5
