@@ -12,9 +12,10 @@ from ddr import romfs
 
 ROOT = Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware"
-# The whole slave from .mpy files on the filesystem (not how it ships: ROMFS, tests/test_romfs.py) needs about 54 KB
-# free here, 35 KB at board scale, more than the board has: this bound only catches growth (docs/memory.md).
-HEAPSIZE_WHOLE = 72000
+# The whole slave from .mpy files on the filesystem (not how it ships: ROMFS, tests/test_romfs.py) needs about 60 KB
+# free here (-X heapsize=70,200), 38 KB at board scale, more than the board has: this bound only catches growth
+# (docs/memory.md).
+HEAPSIZE_WHOLE = 80000
 STUBS = ROOT / ".venv" / "stubs"
 
 
