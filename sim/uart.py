@@ -118,29 +118,60 @@ class UartLine:
     def waiting(self):
         return len(self._rx)
 
+    def next_arrival(self):
+        """When the next byte can be read: now if one is waiting, else its arrival time (inf: none on the way)."""
+        if self._rx:
+            return 0.0
+        return self._wire[0][0] if self._wire else float("inf")
+
 
 class SimUart:
-    """The board's end of a link: reads from `rx`, writes to `tx`, on the simulator's clock (machine.UART calls)."""
+    """The board's end of a link: reads from `rx`, writes to `tx`, on the simulator's clock, with machine.UART's
+    calls as the ESP8266 port has them (UART(0, 115200, rxbuf=256, timeout=0)): readinto returns None at once when
+    nothing is waiting, else reads on while the next byte comes within timeout_char (1 ms at 115200: the port's
+    minimum) until nbytes. That wait holds the main loop; `wait_us` says how long, for the CPU model. Counters
+    (`reads`, `bytes_in`, `writes`) tell the simulator what the firmware did in a pass."""
+
+    TIMEOUT_CHAR_US = 1000.0  # 13000 // 115200 + 1 ms (ports/esp8266/machine_uart.c)
 
     def __init__(self, clock, rx, tx):
         self.clock = clock
         self.rx = rx
         self.tx = tx
-
-    @property
-    def overruns(self):
-        return self.rx.overruns
+        self.reads = 0
+        self.bytes_in = 0
+        self.writes = []  # message ids of the frames written (wire byte 3: COBS code, ver_flags, then msg_id)
+        self.wait_us = 0.0
 
     def any(self):
         self.rx.deliver(self.clock.now_us)
         return 1 if self.rx.waiting() else 0  # the ESP8266 port answers 0 or 1
 
     def readinto(self, buf, nbytes=None):
-        self.rx.deliver(self.clock.now_us)
-        n = min(len(buf) if nbytes is None else nbytes, self.rx.waiting())
-        if n == 0:
+        self.reads += 1
+        now = self.clock.now_us
+        line = self.rx
+        line.deliver(now)
+        want = len(buf) if nbytes is None else min(nbytes, len(buf))
+        if want <= 0 or not line.waiting():
             return None
-        buf[:n] = self.rx.take(n)
+        n = 0
+        t = now
+        while n < want:
+            if not line.waiting():
+                nxt = line.next_arrival()
+                if nxt > t + self.TIMEOUT_CHAR_US:  # the gap that ends the read
+                    self.wait_us += t + self.TIMEOUT_CHAR_US - now
+                    break
+                t = max(t, nxt)
+                line.deliver(t)
+                continue
+            k = min(want - n, line.waiting())
+            buf[n:n + k] = line.take(k)
+            n += k
+        else:
+            self.wait_us += t - now
+        self.bytes_in += n
         return n
 
     def read(self, n=-1):
@@ -149,5 +180,11 @@ class SimUart:
         return self.rx.take(k) if k else None
 
     def write(self, data):
+        if len(data) > 3:
+            self.writes.append(data[3])
         self.tx.send(data, self.clock.now_us)
         return len(data)
+
+    @property
+    def overruns(self):
+        return self.rx.overruns

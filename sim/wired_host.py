@@ -40,10 +40,23 @@ class SimHost:
     def acks(self, msg_id):
         return [m for m in self.peer.inbox if m.name == "ACK" and m.values[0] == msg_id]
 
-    def request(self, msg_id, values, ticks=3):
+    def request(self, msg_id, values, ticks=30):
+        """Send with ACK_REQ and step until its ACK arrives (at most `ticks` control ticks): the result, or None."""
         seq = self.send(msg_id, values, ack=True)
-        self.step(ticks)
-        for m in reversed(self.peer.inbox):
-            if m.name == "ACK" and m.values[0] == msg_id and m.values[1] == seq:
-                return m.values[2]
+        for _ in range(ticks):
+            self.step()
+            for m in reversed(self.peer.inbox):
+                if m.name == "ACK" and m.values[0] == msg_id and m.values[1] == seq:
+                    return m.values[2]
+        return None
+
+    def wait_for(self, msg_id, ticks=30):
+        """Step until a message of msg_id arrives (at most `ticks` control ticks); returns it or None."""
+        n = len(self.peer.inbox)
+        for _ in range(ticks):
+            self.step()
+            fresh = list(self.peer.inbox)[n:]
+            for m in fresh:
+                if m.msg_id == msg_id:
+                    return m
         return None

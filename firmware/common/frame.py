@@ -15,6 +15,7 @@ MAX_PAYLOAD = 32
 MAX_BODY = HEADER + MAX_PAYLOAD + 2
 MAX_WIRE = MAX_BODY + 3  # COBS adds one byte (bodies are shorter than 254), plus the two delimiters
 _MAX_COBS = MAX_BODY + 1  # the most bytes a valid frame has between its delimiters
+PAYLOAD_AT = 2 + HEADER  # where encode() builds the payload in its output buffer
 
 
 def _table():
@@ -46,60 +47,50 @@ def schema_byte(text):
 
 def encode(msg_id, seq, payload, n, schema, out, flags=0):
     """Frame payload[0:n] into out (a bytearray of MAX_WIRE or more): 0x00 | COBS(body) | 0x00. Returns the length.
-    Allocation-free: the body is built at out[2:], then COBS-encoded forwards into out[1:] in place."""
-    body = 2  # the body sits one byte ahead of where its COBS form goes
-    out[body] = (VERSION << 4) | flags
-    out[body + 1] = msg_id
-    out[body + 2] = seq & 0xFF
-    out[body + 3] = n
-    for i in range(n):
-        out[body + HEADER + i] = payload[i]
-    end = body + HEADER + n
-    crc = crc16(out, body, end)
+    payload None: it is already in place at out[PAYLOAD_AT:] (what Encoder does: struct.pack_into there, no copy).
+    Allocation-free, and Python work per zero byte of the body rather than per byte (find() runs in C): the body is
+    built at out[2:], so COBS only has to turn each 0x00 into the distance to the next one, and add out[1]."""
+    b = 2
+    out[b] = (VERSION << 4) | flags
+    out[b + 1] = msg_id
+    out[b + 2] = seq & 0xFF
+    out[b + 3] = n
+    if payload is not None:
+        for i in range(n):
+            out[PAYLOAD_AT + i] = payload[i]
+    end = PAYLOAD_AT + n
+    crc = crc16(out, b, end)
     crc = (crc >> 8) ^ _CRC_TABLE[(crc ^ schema) & 0xFF]
     out[end] = crc & 0xFF
     out[end + 1] = crc >> 8
     end += 2
-    # COBS in place: each code byte goes where the byte before its block was; blocks shift back by one
+    # COBS: bodies are shorter than 254 bytes, so there is no 255-code block and no byte moves
     out[0] = 0
     code_at = 1
-    w = 2
-    r = body
-    code = 1
-    while r < end:
-        b = out[r]
-        r += 1
-        if b == 0:
-            out[code_at] = code
-            code_at = w
-            w += 1
-            code = 1
-        else:
-            out[w] = b
-            w += 1
-            code += 1
-            if code == 0xFF:
-                out[code_at] = code
-                code_at = w
-                w += 1
-                code = 1
-    out[code_at] = code
-    out[w] = 0
-    return w + 1
+    j = out.find(b"\x00", b, end)
+    while j >= 0:
+        out[code_at] = j - code_at
+        code_at = j
+        j = out.find(b"\x00", j + 1, end)
+    out[code_at] = end - code_at
+    out[end] = 0
+    return end + 1
 
 
 class Parser:
-    """Feed it bytes in any chunks; each valid frame calls on_frame(msg_id, seq, flags, body, n), with the payload
-    at body[4:4+n] (valid only during the call). Counts every kind of rejection; never raises, never grows."""
+    """Bytes in, in any chunks; each valid frame calls on_frame(msg_id, seq, flags, body, n), with the payload at
+    body[4:4+n] (a view, valid only during the call). Counts every kind of rejection; never raises, never grows.
+    The board reads with pump() (one byte at a time: the ESP8266's UART.readinto waits for a 1 ms gap after the last
+    byte when asked for more than it has); the host feeds whole chunks with feed()."""
 
     def __init__(self, on_frame, schemas, sizes):
         self.on_frame = on_frame
         self._schemas = schemas  # bytes/bytearray of 256: schema byte per msg_id
         self._sizes = sizes  # bytes/bytearray of 256: payload length per msg_id, 255 = unknown id
-        self._acc = bytearray(_MAX_COBS)  # COBS bytes of the frame being received: decodes to MAX_BODY at most
+        self._acc = bytearray(_MAX_COBS)  # COBS bytes of the frame being received, decoded in place
+        self._body = memoryview(self._acc)[1:]  # the decoded body: the first code byte is dropped
         self._n = 0
         self._skip = False  # overflowed: discard until the next delimiter
-        self._body = bytearray(MAX_BODY + 1)
         self.frames = 0
         self.overflow = 0  # frames longer than the buffer
         self.cobs_err = 0
@@ -111,10 +102,35 @@ class Parser:
     def rejected(self):
         return self.overflow + self.cobs_err + self.bad_version + self.unknown_id + self.bad_len + self.crc_err
 
+    def pump(self, readinto, one, limit):
+        """Read up to `limit` bytes with readinto(one, 1) (one: a bytearray(1)) until it returns nothing; frames
+        are handled as their delimiter arrives. Returns the number of bytes read. Allocation-free."""
+        acc = self._acc
+        cap = len(acc)
+        m = self._n
+        k = 0
+        while k < limit and readinto(one, 1):
+            k += 1
+            b = one[0]
+            if b:
+                if m < cap:
+                    acc[m] = b
+                    m += 1
+                elif not self._skip:
+                    self._skip = True
+                    self.overflow += 1
+            else:
+                if m and not self._skip:
+                    self._n = m
+                    self._end()
+                m = 0
+                self._skip = False
+        self._n = m
+        return k
+
     def feed(self, data, n=None):
         """data: bytes or bytearray (MicroPython's memoryview has no find); n: how many of its bytes (default all).
-        Allocation-free: delimiters are found with find(), bytes are copied one by one (a frame is < 40 bytes;
-        slicing would allocate a copy every call, and allocations mean GC pauses that cost encoder counts)."""
+        Delimiters are found with find(); bytes are copied one by one (slicing would allocate a copy every call)."""
         n = len(data) if n is None else n
         i = 0
         acc = self._acc
@@ -135,54 +151,51 @@ class Parser:
             if j < 0:
                 return
             if self._n and not self._skip:
-                try:
-                    self._frame()
-                except Exception:  # a parser bug must never stop the caller: count it as a bad frame
-                    self.cobs_err += 1
+                self._end()
             self._n = 0
             self._skip = False
             i = j + 1
 
+    def _end(self):
+        try:
+            self._frame()
+        except Exception:  # a parser bug must never stop the caller: count it as a bad frame
+            self.cobs_err += 1
+
     def _frame(self):
         acc = self._acc
         n = self._n
-        body = self._body
-        r = 0
-        w = 0
-        while r < n:
-            code = acc[r]
-            r += 1
-            end = r + code - 1
-            if code == 0 or end > n:
-                self.cobs_err += 1
-                return
-            for q in range(r, end):
-                body[w] = acc[q]
-                w += 1
-            r = end
-            if code != 0xFF and r < n:
-                body[w] = 0
-                w += 1
+        # COBS in place: follow the chain of code bytes; each one after the first stands for a 0x00 of the body.
+        # A valid body is shorter than 254 bytes, so a 255 code (a block without its 0x00) never fits in n.
+        q = acc[0]
+        while q < n:
+            code = acc[q]
+            acc[q] = 0
+            q += code
+        if q > n:
+            self.cobs_err += 1
+            return
+        w = n - 1  # body bytes, at acc[1:n]
         if w < HEADER + 2:
             self.bad_len += 1
             return
-        vf = body[0]
+        vf = acc[1]
         if vf >> 4 != VERSION or vf & 0x0F & ~_KNOWN_FLAGS:
             self.bad_version += 1
             return
-        msg_id = body[1]
+        msg_id = acc[2]
         size = self._sizes[msg_id]
         if size == 255:
             self.unknown_id += 1
             return
-        if body[3] != size or w != HEADER + size + 2:
+        if acc[4] != size or w != HEADER + size + 2:
             self.bad_len += 1
             return
-        end = HEADER + size
-        crc = crc16(body, 0, end)
+        end = 1 + HEADER + size
+        crc = crc16(acc, 1, end)
         crc = (crc >> 8) ^ _CRC_TABLE[(crc ^ self._schemas[msg_id]) & 0xFF]
-        if body[end] != crc & 0xFF or body[end + 1] != crc >> 8:
+        if acc[end] != crc & 0xFF or acc[end + 1] != crc >> 8:
             self.crc_err += 1
             return
         self.frames += 1
-        self.on_frame(msg_id, body[2], vf & 0x0F, body, size)
+        self.on_frame(msg_id, acc[3], vf & 0x0F, self._body, size)

@@ -93,13 +93,14 @@ class Encoder:
 
     def __init__(self):
         self.seq = 0
-        self.payload = bytearray(frame.MAX_PAYLOAD)
         self._out = bytearray(frame.MAX_WIRE)
         self._view = memoryview(self._out)
+        # the payload is packed straight into its place in the frame, so encoding copies nothing
+        self.payload = self._view[frame.PAYLOAD_AT:frame.PAYLOAD_AT + frame.MAX_PAYLOAD]
         self._views = {}  # wire length -> a view of the buffer: made once per length, as slicing allocates
 
     def finish(self, msg_id, flags=0):
-        w = frame.encode(msg_id, self.seq, self.payload, SIZES[msg_id], SCHEMAS[msg_id], self._out, flags)
+        w = frame.encode(msg_id, self.seq, None, SIZES[msg_id], SCHEMAS[msg_id], self._out, flags)
         self.seq = (self.seq + 1) & 0xFF
         v = self._views.get(w)
         if v is None:  # a message's wire length is fixed (size + 9), so this happens once per message type

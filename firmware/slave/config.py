@@ -63,8 +63,8 @@ def check(cfg):
         raise ValueError("decode must be 1, 2 or 4")
     if cfg["estimator"] not in ("pll", "ma"):
         raise ValueError("estimator must be pll or ma")
-    if not 100 <= cfg["loop_hz"] <= 200:
-        raise ValueError("loop_hz must be 100 to 200")
+    if cfg["loop_hz"] != 100:  # 200 Hz would fit the stability analysis, not the ESP8266's CPU (docs/cpu.md)
+        raise ValueError("loop_hz must be 100")
     if not 0 < cfg["pll_bandwidth"] * 2.0 / cfg["loop_hz"] < 1.0:
         raise ValueError("pll_bandwidth must be below loop_hz / 2")
     if not 1 <= cfg["ma_window"] <= 50:

@@ -13,21 +13,31 @@ from slave.store import gains_from_e4, gains_to_e4
 
 CMD_TIMEOUT_MS = 300
 LINK_TIMEOUT_MS = 500
-TELEMETRY_MS = 20  # 50 Hz
-HEARTBEAT_MS = 50  # 20 Hz
-STATS_MS = 1000
-ERROR_MS = 500  # ERROR frames at most 2 Hz
+# Everything periodic is counted in control ticks (100 Hz by default), so that the link's work is phased against
+# the tick instead of landing on it: every frame the slave sends on its own goes out in the tick's pass (TELEMETRY
+# on even ticks, HEARTBEAT, LINK_STATS or ERROR on odd ones); what is received is handled in the passes between
+# ticks, and only while the next tick is more than LINK_GUARD_US away (docs/cpu.md has the board's costs).
+TELEMETRY_TICKS = 2  # 50 Hz at 100 Hz
+HEARTBEAT_TICKS = 20  # 5 Hz: TELEMETRY (mode, status) at 50 Hz already says the slave is alive
+STATS_TICKS = 100  # 1 Hz
+ERROR_TICKS = 50  # ERROR frames at most 2 Hz
+LINK_GUARD_US = 3000  # no link work when the next tick is closer than this: the longest link pass fits in it
+RX_BYTES_PER_PASS = 16  # bytes read per pass (one SET_SPEED or HEARTBEAT frame)
 # ERROR codes
 ERR_STORE = 1  # a setting applied but could not be saved
 ERR_DEFAULTS = 2  # the settings file was missing or bad: running on defaults
 ERR_FAILSAFE = 3  # link lost: motors off
 ERR_MISSED_EDGES = 4  # the decoders counted impossible transitions (detail: how many more since the last report)
 ERR_CRASH = 5  # the main loop caught an exception: motors off
+ERR_NONFINITE = 6  # a wheel's PI went non-finite (detail: 1 left, 2 right): that wheel coasts, FAILSAFE
 DECEL_RAD_S2 = 200.0  # the stale-command ramp to zero
 SPEED_LIMIT_CRAD_S = 10000  # |SET_SPEED| above 100 rad/s is refused as a bad argument
 _ESTIMATORS = ("ma", "pll")
 _TELEMETRY_FMT = M.FORMATS[M.TELEMETRY]
 _HEARTBEAT_FMT = M.FORMATS[M.HEARTBEAT]
+_ACK_FMT = M.FORMATS[M.ACK]
+_ERROR_FMT = M.FORMATS[M.ERROR]
+_LINK_STATS_FMT = M.FORMATS[M.LINK_STATS]
 _AWCS = ("none", "clamp", "static")
 
 
@@ -51,7 +61,8 @@ class SlaveNode:
         self._apply_settings(settings)
         self.loop = self._make_loop()
         self.mode = M.DISARMED
-        self._rx = bytearray(128)
+        self._one = bytearray(1)
+        self._readinto = uart.readinto
         self.parser = frame.Parser(self._on_frame, M.SCHEMAS, M.SIZES)
         self.tx = M.Encoder()  # replies, telemetry and heartbeats share one sequence space
         now = clock.ticks_ms()
@@ -62,10 +73,7 @@ class SlaveNode:
         self._duty_l = 0
         self._duty_r = 0
         self._sp = [0.0, 0.0]  # rad/s: the last command, ramped towards zero once it is stale
-        self._last_poll = now
-        self._next_tlm = now
-        self._next_hb = now
-        self._next_stats = now
+        self._last_tick = now
         self._peer_seq = -1
         self._peer_id = -1
         self._speed_seq = -1  # seq of the last command applied; -1: none since the last mode change
@@ -78,7 +86,7 @@ class SlaveNode:
         self.errors = 0
         self._err_pending = ERR_DEFAULTS if self.flags & M.FLAG_CONFIG_DEFAULTS else 0
         self._err_detail = 0
-        self._next_err = now
+        self._err_wait = 0  # ticks until another ERROR frame may go
         self._missed_seen = 0
         self._motors_off()
 
@@ -132,7 +140,9 @@ class SlaveNode:
             wheel.pi.reset()
             wheel.setpoint = 0.0
             wheel.motor.coast()
-        self._sp = [0.0, 0.0]
+        sp = self._sp
+        sp[0] = 0.0  # in place: FAILSAFE can come while driving, and allocating then means a GC pause
+        sp[1] = 0.0
         self._cmd_live = False
 
     def _enter(self, mode):
@@ -149,7 +159,9 @@ class SlaveNode:
         self.uart.write(self.tx.encode(msg_id, values, flags))
 
     def _ack(self, msg_id, seq, result):
-        self._send(M.ACK, (msg_id, seq, result))
+        tx = self.tx
+        struct.pack_into(_ACK_FMT, tx.payload, 0, msg_id, seq, result)  # no tuple, no *args: this goes out armed
+        self.uart.write(tx.finish(M.ACK))
 
     def _on_frame(self, msg_id, seq, flags, body, n):
         now = self.clock.ticks_ms()
@@ -309,39 +321,62 @@ class SlaveNode:
 
     def _poll(self):
         clock = self.clock
-        n = self.uart.readinto(self._rx)
-        if n:
-            self.parser.feed(self._rx, n)
-        now = clock.ticks_ms()
-        dt = clock.ticks_diff(now, self._last_poll) * 0.001
-        self._last_poll = now
-        self._watchdog(now, dt)
-        ticked = self.loop.poll()
-        if clock.ticks_diff(now, self._next_tlm) >= 0:
-            self._next_tlm = clock.ticks_add(now, TELEMETRY_MS)
+        loop = self.loop
+        wait = clock.ticks_diff(loop.next_due(), clock.ticks_us())
+        if wait <= 0:
+            self._tick_pass()
+            return True
+        if wait >= LINK_GUARD_US:  # received frames, only while they cannot delay the next tick
+            self.parser.pump(self._readinto, self._one, RX_BYTES_PER_PASS)
+        return False
+
+    def _tick_pass(self):
+        """The control tick, with the watchdog just before it, then at most one frame out: TELEMETRY on even
+        ticks; HEARTBEAT, LINK_STATS or a pending ERROR on odd ones (so no pass carries two)."""
+        now = self.clock.ticks_ms()
+        self._watchdog(now, self.clock.ticks_diff(now, self._last_tick) * 0.001)
+        self._last_tick = now
+        loop = self.loop
+        loop.poll()
+        w = loop.wheels
+        if (w[0].pi.fault or w[1].pi.fault) and self.mode != M.FAILSAFE:
+            self._enter(M.FAILSAFE)
+            self._error(ERR_NONFINITE, 1 if w[0].pi.fault else 2)
+        k = loop.ticks
+        if self._err_wait > 0:
+            self._err_wait -= 1
+        if not k % TELEMETRY_TICKS:
             self._telemetry(now)
-        if clock.ticks_diff(now, self._next_hb) >= 0:
-            self._next_hb = clock.ticks_add(now, HEARTBEAT_MS)
+        elif k % HEARTBEAT_TICKS == 1:
+            self._heartbeat()
+        elif k % STATS_TICKS == 3:
+            self._link_stats()
+        elif self._err_pending and self._err_wait <= 0:
+            self._err_wait = ERROR_TICKS
             tx = self.tx
-            struct.pack_into(_HEARTBEAT_FMT, tx.payload, 0, clock.ticks_diff(now, self._t0) & 0x3FFFFFFF, self.mode,
-                             self.status(), self.last_err)
-            self.uart.write(tx.finish(M.HEARTBEAT))
-        if self._err_pending and clock.ticks_diff(now, self._next_err) >= 0:
-            self._next_err = clock.ticks_add(now, ERROR_MS)
-            self._send(M.ERROR, (self._err_pending, self._err_detail & 0xFFFF, self.errors & 0xFFFF))
+            struct.pack_into(_ERROR_FMT, tx.payload, 0, self._err_pending, self._err_detail & 0xFFFF,
+                             self.errors & 0xFFFF)
+            self.uart.write(tx.finish(M.ERROR))
             self._err_pending = 0
-        if clock.ticks_diff(now, self._next_stats) >= 0:
-            self._next_stats = clock.ticks_add(now, STATS_MS)
-            missed = self.loop.wheels[0].decoder.missed + self.loop.wheels[1].decoder.missed
-            if missed > self._missed_seen:
-                self._error(ERR_MISSED_EDGES, missed - self._missed_seen)
-                self._missed_seen = missed
-            p = self.parser
-            self._send(M.LINK_STATS, (p.frames & 0xFFFF, p.crc_err & 0xFFFF, p.cobs_err & 0xFFFF,
-                                      p.overflow & 0xFFFF, (p.bad_len + p.bad_version) & 0xFFFF,
-                                      p.unknown_id & 0xFFFF, self.seq_gap & 0xFFFF,
-                                      getattr(self.uart, "overruns", 0) & 0xFFFF))
-        return ticked
+
+    def _heartbeat(self):
+        clock = self.clock
+        tx = self.tx
+        struct.pack_into(_HEARTBEAT_FMT, tx.payload, 0, clock.ticks_diff(clock.ticks_ms(), self._t0) & 0x3FFFFFFF,
+                         self.mode, self.status(), self.last_err)
+        self.uart.write(tx.finish(M.HEARTBEAT))
+
+    def _link_stats(self):
+        missed = self.loop.wheels[0].decoder.missed + self.loop.wheels[1].decoder.missed
+        if missed > self._missed_seen:
+            self._error(ERR_MISSED_EDGES, missed - self._missed_seen)
+            self._missed_seen = missed
+        p = self.parser
+        tx = self.tx
+        struct.pack_into(_LINK_STATS_FMT, tx.payload, 0, p.frames & 0xFFFF, p.crc_err & 0xFFFF, p.cobs_err & 0xFFFF,
+                         p.overflow & 0xFFFF, (p.bad_len + p.bad_version) & 0xFFFF, p.unknown_id & 0xFFFF,
+                         self.seq_gap & 0xFFFF, getattr(self.uart, "overruns", 0xFFFF) & 0xFFFF)  # 0xFFFF: not measured (the board)
+        self.uart.write(tx.finish(M.LINK_STATS))
 
     def _watchdog(self, now, dt):
         mode = self.mode
@@ -382,16 +417,29 @@ class SlaveNode:
         return s
 
     def _telemetry(self, now):
+        # inline, not through helpers: every Python call costs the board about 25 us, and this runs at 50 Hz
         w = self.loop.wheels
         wl = w[0]
         wr = w[1]
+        s = self.flags
+        mode = self.mode
+        if mode == M.ARMED and not self._cmd_live:
+            s |= M.FLAG_STALE_COMMAND
+        elif mode == M.FAILSAFE:
+            s |= M.FLAG_LINK_LOST
+        if wl.pi.saturated or wr.pi.saturated:
+            s |= M.FLAG_SATURATED
+        if wl.decoder.missed or wr.decoder.missed:
+            s |= M.FLAG_MISSED_EDGES
         tx = self.tx
         struct.pack_into(_TELEMETRY_FMT, tx.payload, 0, self.clock.ticks_diff(now, self._t0) & 0x3FFFFFFF,
                          _crad(wl.setpoint), _crad(wr.setpoint), _crad(wl.speed), _crad(wr.speed),
-                         wl.count(), wr.count(), wl.motor.duty, wr.motor.duty, self.mode, self.status())
+                         wl.sign * wl.decoder.count, wr.sign * wr.decoder.count, wl.motor.duty, wr.motor.duty,
+                         mode, s)
         self.uart.write(tx.finish(M.TELEMETRY))
 
 
 def _crad(w):
+    # rad/s to 0.01 rad/s, saturated to i16 (a wheel speed never comes near: only a broken estimate would)
     v = int(w * 100.0)
     return 32767 if v > 32767 else (-32768 if v < -32768 else v)

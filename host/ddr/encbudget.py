@@ -4,7 +4,7 @@
 # through every phase) on a motor fast enough for 60 rad/s, from rest: the run includes the acceleration through
 # every lower speed. The firmware decodes as it would on the board (the direction hint follows its counts);
 # counts lost = |ideal - decoded| at the end, callbacks still queued left out.
-from sim.slave_sim import SlaveSim
+from sim.slave_sim import SlaveSim, Starved
 
 FAST_MOTOR = {"order": 1, "K": 0.08, "tau_s": 0.1, "deadzone_duty": 82.0, "omega_max_rad_s": 75.0}
 SPEEDS = (10, 20, 30, 40, 45, 50, 55, 60)
@@ -15,11 +15,16 @@ def measure(mode, speed, duration_s=2.0, seed=0, irq=None, hint=True):
                    irq=irq, seed=seed)
     m = FAST_MOTOR
     sim.hold_duties(speed / m["K"] + m["deadzone_duty"], 0.97 * speed / m["K"] + m["deadzone_duty"])
-    sim.run(duration_s, lambda t: (0.0, 0.0))
+    starved = False
+    try:
+        sim.run(duration_s, lambda t: (0.0, 0.0))
+    except Starved:  # the callbacks took the whole CPU: the board would be livelocked, counting what it can
+        starved = True
     lost = sim.counts_lost()
     return {
         "mode": mode,
         "speed_rad_s": speed,
+        "starved": starved,
         "counts_lost": int(sum(lost)),
         "ideal_counts": int(sum(abs(c) for c in sim.ideal_counts)),
         "irq_dropped": sim.irq.dropped,
@@ -42,6 +47,6 @@ def default_mode(rows, rated_rad_s, margin=1.1):
     """The finest mode that loses no count at every measured speed up to margin * rated."""
     for mode in (4, 2, 1):
         mine = [r for r in rows if r["mode"] == mode and r["speed_rad_s"] <= rated_rad_s * margin]
-        if mine and all(r["counts_lost"] == 0 for r in mine):
+        if mine and all(r["counts_lost"] == 0 and not r.get("starved") for r in mine):
             return mode
     return None

@@ -42,8 +42,8 @@ def test_the_awc_gain_stops_at_one_over_dt():
     assert not refused(gains(50.0, 800.0, 100.0))
     assert refused(gains(50.0, 800.0, 100.01), "gains_l.awc_gain must be at most 100 /s at 100 Hz")
     assert refused(gains(50.0, 800.0, 1e9), "awc_gain")  # the issue's lurch
-    assert not refused(dict(gains(50.0, 800.0, 200.0), loop_hz=200))
-    assert refused(dict(gains(50.0, 800.0, 200.5), loop_hz=200), "at most 200 /s at 200 Hz")
+    # (the bounds scale with the loop rate; only 100 Hz fits the ESP8266's CPU, so that is all a board accepts)
+    assert refused(dict(gains(50.0, 800.0, 200.0), loop_hz=200), "loop_hz must be 100")
 
 
 def test_kp_and_ki_stop_at_the_stable_region_edges():
@@ -71,15 +71,12 @@ def test_the_pll_needs_its_own_lower_gains():
     pll = {"estimator": "pll", "gains_l": PLL_GAINS, "gains_r": PLL_GAINS}
     assert not refused(pll)
     assert refused(dict(pll, pll_bandwidth=44.9), "pll_bandwidth must be 45 to 50 rad/s at 100 Hz")
-    assert refused(dict(pll, loop_hz=200), "pll_bandwidth must be 90 to 100 rad/s at 200 Hz")
-    assert not refused(dict(pll, loop_hz=200, pll_bandwidth=90.0))
+    assert refused(dict(pll, loop_hz=200, pll_bandwidth=90.0), "loop_hz must be 100")
 
 
 def test_the_moving_average_window_is_bounded_by_the_loop_rate():
     assert not refused({"ma_window": 2})
     assert refused({"ma_window": 3}, "ma_window must be at most 2 at 100 Hz")
-    assert not refused({"ma_window": 3, "loop_hz": 200})
-    assert refused({"ma_window": 4, "loop_hz": 200}, "at most 3 at 200 Hz")
     assert not refused({"ma_window": 10, "estimator": "pll", "gains_l": PLL_GAINS, "gains_r": PLL_GAINS})  # unused
 
 

@@ -102,7 +102,9 @@ def test_the_simulated_bench_identifies_the_simulators_motor(tmp_path, capsys):
 
     doc = json.loads(out.splitlines()[-1])["model"]
     assert doc["l"]["K"] == pytest.approx(0.055, rel=0.03)
-    assert doc["l"]["tau_s"] == pytest.approx(0.1, rel=0.02)  # with the firmware's moving average modelled
+    # with the firmware's moving average modelled; the board's ~1.8 ms from the tick's reading to its duty write
+    # (the CPU model) reads as about 2 % more tau: inside the 3 % the brief asks of identification
+    assert doc["l"]["tau_s"] == pytest.approx(0.1, rel=0.03)
     assert abs(doc["r"]["deadzone_duty"] - 82.0) <= 5.0
     assert model.exists()
 

@@ -38,7 +38,7 @@ def test_arbitrary_bytes_never_raise_in_any_chunking(data, chunk):
     p, got = parser()
     for i in range(0, len(data), chunk):
         p.feed(data[i:i + chunk])
-    assert len(p._acc) == frame.MAX_BODY + 1 and len(p._body) == frame.MAX_BODY + 1
+    assert len(p._acc) == frame.MAX_BODY + 1 and len(p._body) == frame.MAX_BODY
 
 
 def test_a_megabyte_without_a_delimiter_costs_one_overflow_and_no_memory():
@@ -176,3 +176,33 @@ def test_the_boards_schema_bytes_match_the_layout_texts():
     for msg_id in M.FORMATS:
         assert M.SCHEMAS[msg_id] == protocol.schema_byte(msg_id), protocol.name(msg_id)
         assert len(protocol.fields(msg_id)) == len(M.FORMATS[msg_id]) - 1
+
+
+class _ByteSource:
+    """A board UART as the node reads it: readinto(one, 1) gives one byte, or None when nothing is waiting."""
+
+    def __init__(self, data):
+        self.data = data
+        self.i = 0
+
+    def readinto(self, buf, n):
+        if self.i >= len(self.data):
+            return None
+        buf[0] = self.data[self.i]
+        self.i += 1
+        return 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(messages(), max_size=8), st.binary(max_size=80), st.integers(1, 50))
+def test_pump_sees_what_feed_sees(msgs, junk, limit):
+    stream = junk + b"".join(wire(msgs)) + junk
+    a, got_a = parser()
+    a.feed(stream)
+    b, got_b = parser()
+    src = _ByteSource(stream)
+    one = bytearray(1)
+    while b.pump(src.readinto, one, limit):
+        pass
+    assert got_a == got_b
+    assert (a.frames, a.rejected()) == (b.frames, b.rejected())

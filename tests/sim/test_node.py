@@ -147,12 +147,12 @@ def test_bad_gains_and_bad_config_are_refused():
 
 def test_config_change_rebuilds_the_loop_and_its_interrupts(tmp_path):
     h = SimHost(store_path=str(tmp_path / "s.json"))
-    assert h.request(M.SET_CONFIG, (2, 0, 2, 200, 1, 300, 1000, 40)) == M.OK
+    assert h.request(M.SET_CONFIG, (2, 0, 2, 100, 1, 450, 1000, 40)) == M.OK
     h.send(M.GET_CONFIG, (0,))
-    h.step(2)
-    assert h.peer.latest[M.CONFIG].values == (2, 0, 2, 200, 1, 300, 1000, 40)
+    h.wait_for(M.CONFIG)
+    assert h.peer.latest[M.CONFIG].values == (2, 0, 2, 100, 1, 450, 1000, 40)
     assert h.sim.enc_pins[0][0].trigger == 3 and h.sim.enc_pins[0][1].trigger == 0  # x2: both edges of A
-    assert h.node.loop.period_us == 5000
+    assert h.node.loop.period_us == 10000
     h.request(M.SET_MODE, (M.ARMED, 0))
     h.run(0.5, every=0.1, each=lambda t: h.send(M.SET_SPEED, (1000, 1000, 300)))
     assert abs(h.sim.plants[0].omega - 10.0) < 1.0
@@ -186,7 +186,7 @@ def test_telemetry_and_heartbeat_rates():
     h.run(1.0)
     names = [m.name for m in h.peer.inbox]
     assert 45 <= names.count("TELEMETRY") <= 55
-    assert 18 <= names.count("HEARTBEAT") <= 22
+    assert 4 <= names.count("HEARTBEAT") <= 6  # 5 Hz: TELEMETRY carries mode and status at 50 Hz
     assert names.count("LINK_STATS") >= 1
     assert h.peer.stats()["crc_err"] == 0 and h.peer.seq_gap == 0
     assert np.isfinite(h.sim.t_us)

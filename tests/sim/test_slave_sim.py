@@ -1,8 +1,9 @@
 # The slave firmware in the simulator: the closed loop reaches its setpoint, counts are exact at top speed in the
 # default mode, and x4 loses counts there (the reason x1 is the default).
 import numpy as np
+import pytest
 
-from sim.slave_sim import SlaveSim
+from sim.slave_sim import SlaveSim, Starved
 
 
 def hold(speed_l, speed_r, seconds, **kw):
@@ -34,11 +35,11 @@ def test_default_mode_loses_no_count_at_the_rated_top_speed():
     assert sim.irq.dropped == 0
 
 
-def test_x4_loses_counts_at_top_speed():
+def test_x4_at_top_speed_starves_the_main_loop():
+    # 25,000 callbacks a second want more CPU than the board has: the control tick never runs again
     fast = {"order": 1, "K": 0.08, "tau_s": 0.1, "deadzone_duty": 82.0, "omega_max_rad_s": 75.0}
-    sim, _ = hold(50.0, 48.5, 1.0, motors={"l": fast, "r": fast}, config={"decode": 4})
-    assert sim.irq.dropped > 1000
-    assert sum(sim.counts_lost()) > 1000
+    with pytest.raises(Starved):
+        hold(50.0, 48.5, 1.0, motors={"l": fast, "r": fast}, config={"decode": 4})
 
 
 def test_without_the_direction_hint_late_reads_miscount_at_speed():

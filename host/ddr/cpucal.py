@@ -1,0 +1,83 @@
+# The CPU calibration: firmware paths timed under the MicroPython unix port, scaled to ESP8266 microseconds by
+# reference loops whose ESP8266 times are published; writes the table the simulator charges (sim/cpu_costs.json).
+#
+# Reference: shaoziyang/micropython_benchmarks, directory 1.9.4-479: ESP8266 at 80 MHz, MicroPython 1.9.4, seconds
+# per 10^6 iterations of `s = a OP b` on locals. The port runs at 160 MHz (boot.py: machine.freq(160000000)); the
+# speed-up of 160 over 80 MHz is taken as 1.8 (central) and 1.6 (pessimistic): flash-cache misses keep it under 2.
+# The 64-bit unix port boxes floats (the ESP8266 does not), so its float loops are relatively slower than its int
+# loops: each path is scaled by the loops of its own kind. docs/cpu.md has the table and the uncertainty.
+import hashlib
+import json
+import math
+from pathlib import Path
+
+from ddr.bench import run_upy
+
+ROOT = Path(__file__).resolve().parents[2]
+TABLE = ROOT / "sim" / "cpu_costs.json"
+ESP8266_80MHZ_S = {"int_add": 15.55, "float_add": 18.34, "int_mul": 17.96, "float_mul": 18.92, "int_div": 16.96,
+                   "float_div": 21.46}
+SPEEDUP_160 = {"central": 1.8, "pessimistic": 1.6}
+FLOAT_PATHS = ("tick",)  # float arithmetic dominates: scaled by the float loops
+# Not measurable off the board: a settings write (LittleFS on the ESP8266's SPI flash: a 4 KB sector erase is
+# typically 30-50 ms; the write and the rename add a few ms). No callback runs meanwhile (flash cache off).
+STORE_SAVE_US = {"central": 40000.0, "pessimistic": 80000.0}
+
+
+def firmware_digest(root=ROOT):
+    """A digest of every firmware source the calibrated paths run: the table is stale when it changes."""
+    h = hashlib.sha256()
+    for f in sorted((root / "firmware").rglob("*.py")):
+        if f.parent.name in ("slave", "common"):
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def factors(ref_us):
+    """{kind: {end: board us per unix-port us}} from the reference loops timed on this machine."""
+    out = {}
+    for kind in ("int", "float"):
+        ratios = [ESP8266_80MHZ_S[k] / ref_us[k] for k in ESP8266_80MHZ_S if k.startswith(kind)]
+        geo = math.exp(sum(math.log(r) for r in ratios) / len(ratios))
+        out[kind] = {"central": geo / SPEEDUP_160["central"], "pessimistic": max(ratios) / SPEEDUP_160["pessimistic"]}
+    return out
+
+
+def table(measured):
+    ref, unix = measured["ref_us"], measured["unix_us"]
+    f = factors(ref)
+    board = {}
+    for end in ("central", "pessimistic"):
+        costs = {}
+        for path, us in sorted(unix.items()):
+            kind = "float" if path in FLOAT_PATHS else "int"
+            costs[path] = round(max(us, 0.0) * f[kind][end], 1)
+        costs["store_save"] = STORE_SAVE_US[end]
+        board[end] = costs
+    return {
+        "about": "ESP8266 (160 MHz) microseconds per firmware path; written by `ddr bench --calibrate`, see docs/cpu.md",
+        "firmware_digest": firmware_digest(),
+        "reference_esp8266_80mhz_s_per_million": ESP8266_80MHZ_S,
+        "reference_unix_us": {k: round(v, 5) for k, v in ref.items()},
+        "factor": {k: {e: round(v, 1) for e, v in d.items()} for k, d in f.items()},
+        "unix_us": {k: round(v, 3) for k, v in sorted(unix.items())},
+        "board_us": board,
+    }
+
+
+def measure(runs=3):
+    """The unix-port timings, the median of `runs` runs of the benchmark script per figure (a busy machine slows
+    single runs; the ratio to the reference loops of the same run is what counts, so runs are scaled one by one)."""
+    tables = [table(json.loads(run_upy("bench_cpu_upy.py", "CPU calibration"))) for _ in range(runs)]
+    out = tables[0]
+    for end in ("central", "pessimistic"):
+        for path in out["board_us"][end]:
+            vals = sorted(t["board_us"][end][path] for t in tables)
+            out["board_us"][end][path] = vals[len(vals) // 2]
+    return out
+
+
+def write(result, path=TABLE):
+    Path(path).write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
+    return path
