@@ -29,6 +29,7 @@ DIR_BITS = (pins.DIR_L, pins.DIR_R)
 SUBSTEPS = 8  # plant samples per chunk for the angle and edge times
 _FRACTIONS = [k / SUBSTEPS for k in range(SUBSTEPS + 1)]
 START_TICKS = (1 << 30) - 3_000_000  # ticks_us starts 3 s before its wrap, so every run crosses it
+BOOT_US = 600000.0  # reset to main loop: ROM boot, MicroPython start, imports from ROMFS (an estimate: docs/cpu.md)
 STARVED_US = 500000.0  # a pass that cannot finish within this is a board livelocked by its callbacks
 
 
@@ -127,6 +128,7 @@ class SlaveSim:
         self._wire_irqs()
         self._new_chunk(0.0)
         self._busy0 = 0.0
+        self.resets = 0
 
     # the firmware ------------------------------------------------------------------------------------------------
 
@@ -391,6 +393,32 @@ class SlaveSim:
     def cpu_reset(self):
         self.cpu.reset(self.t_us)
         self._busy0 = self.irq.busy_us
+
+    def reset(self, boot_us=BOOT_US):
+        """The slave resets now (brown-out, the reset button): the motors stop (PWM and pins at their reset
+        levels), the line to the master carries the boot garbage, bytes from the master are lost while the board
+        boots (the REPL has UART0 until main.py takes it: the firmware's Ctrl-C is off by then, board.py), and
+        after boot_us the firmware starts again from its settings file. The next step() runs from then on."""
+        if self.node is None:
+            raise ValueError("reset() needs the whole slave (link=True)")
+        t = self.t_us
+        for pin in (p for pair in self.enc_pins for p in pair):
+            pin.irq(handler=None)
+        for b in self.bridges:
+            b.pwm.duty(0)
+            b.in1.value(0)
+        self._restart_chunk(t)
+        self.up.boot_garbage(t)
+        end = t + boot_us
+        self._offer_until(end)
+        self.irq.pop_due(end)  # no handler is registered while the board boots
+        self.down.deliver(end)
+        self.down.take(self.down.waiting())  # what arrived during the boot went to the REPL
+        self.t_us = end
+        self.clock.advance_to(max(self.clock.now_us, math.ceil(end)))
+        self._boot_node()
+        self._restart_chunk(end)
+        self.resets += 1
 
     # the host end ------------------------------------------------------------------------------------------------
 

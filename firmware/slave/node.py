@@ -32,6 +32,10 @@ ERR_CRASH = 5  # the main loop caught an exception: motors off
 ERR_NONFINITE = 6  # a wheel's PI went non-finite (detail: 1 left, 2 right): that wheel coasts, FAILSAFE
 DECEL_RAD_S2 = 200.0  # the stale-command ramp to zero
 SPEED_LIMIT_CRAD_S = 10000  # |SET_SPEED| above 100 rad/s is refused as a bad argument
+# The rated top speed: the fastest both wheels can turn with the CPU budget held at the pessimistic end of the
+# calibration (0 overruns, jitter < 20 %, no count lost, >= 15 % CPU left: docs/cpu.md). Commands beyond it are
+# clamped to it, not refused: a position loop that asks for more gets the most the slave can count.
+RATED_TOP_SPEED_CRAD_S = 4500
 _ESTIMATORS = ("ma", "pll")
 _TELEMETRY_FMT = M.FORMATS[M.TELEMETRY]
 _HEARTBEAT_FMT = M.FORMATS[M.HEARTBEAT]
@@ -230,9 +234,10 @@ class SlaveNode:
                 return M.BAD_STATE
             if not (-SPEED_LIMIT_CRAD_S <= left <= SPEED_LIMIT_CRAD_S and -SPEED_LIMIT_CRAD_S <= right <= SPEED_LIMIT_CRAD_S):
                 return M.BAD_ARG
+            top = RATED_TOP_SPEED_CRAD_S
             sp = self._sp
-            sp[0] = left * 0.01
-            sp[1] = right * 0.01
+            sp[0] = (top if left > top else (-top if left < -top else left)) * 0.01
+            sp[1] = (top if right > top else (-top if right < -top else right)) * 0.01
         else:
             if self.mode != M.BENCH:
                 return M.BAD_STATE

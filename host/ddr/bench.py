@@ -1,4 +1,5 @@
-# `ddr bench`: the performance figures of BRIEF section 8, measured on this machine (wall time: benchmarks only).
+# `ddr bench`: the performance figures of BRIEF section 8. The simulator speed and the unix-port costs are wall
+# time on this machine (benchmarks only); the CPU budget figures are board time from the calibration table.
 import os
 import shutil
 import subprocess
@@ -61,7 +62,7 @@ def codec_us_per_frame_upy():
 
 def uart_utilisation(baud=115200):
     """Percent of each UART direction the planned traffic uses (10 bits a byte): slave to master TELEMETRY 50 Hz,
-    HEARTBEAT 20 Hz, LINK_STATS 1 Hz; master to slave SET_SPEED 50 Hz, HEARTBEAT 20 Hz."""
+    HEARTBEAT 5 Hz, LINK_STATS 1 Hz; master to slave SET_SPEED 50 Hz, HEARTBEAT 5 Hz."""
     from common import messages as M
 
     e = M.Encoder()
@@ -69,23 +70,49 @@ def uart_utilisation(baud=115200):
     def size(msg_id):
         return len(e.encode(msg_id, (0,) * len(M.FORMATS[msg_id][1:])))
 
-    up = 50 * size(M.TELEMETRY) + 20 * size(M.HEARTBEAT) + 1 * size(M.LINK_STATS)
-    down = 50 * size(M.SET_SPEED) + 20 * size(M.HEARTBEAT)
+    up = 50 * size(M.TELEMETRY) + 5 * size(M.HEARTBEAT) + 1 * size(M.LINK_STATS)
+    down = 50 * size(M.SET_SPEED) + 5 * size(M.HEARTBEAT)
     cap = baud / 10.0
     return 100.0 * up / cap, 100.0 * down / cap
 
 
+def cpu_budget(seconds=3.0):
+    """The slave at its rated top speed, both wheels, link at its rates, at both ends of the CPU calibration
+    (board microseconds from sim/cpu_costs.json: deterministic, whatever this machine's speed)."""
+    from sim import budget
+    from slave import node
+
+    top = node.RATED_TOP_SPEED_CRAD_S / 100.0
+    out = {"rated_top_speed_rad_s": top}
+    for end in ("central", "pessimistic"):
+        r = budget.run(top, duration_s=seconds, cpu=end)
+        tag = "" if end == "central" else "_pessimistic"
+        out["cpu_load_percent_top_speed" + tag] = r["cpu_load_percent"]
+        out["tick_overruns_top_speed" + tag] = r["tick_overruns"]
+        out["tick_jitter_max_us_top_speed" + tag] = r["tick_jitter_max_us"]
+        out["counts_lost_top_speed" + tag] = r["counts_lost"]
+        out["telemetry_hz_top_speed" + tag] = r["telemetry_hz"]
+    return out
+
+
 def run_all(progress=None):
+    from ddr import romfs
     from slave import config
 
     rtf, irq_rate = sim_realtime_factor()
     if progress:
-        progress(1, 2)
+        progress(1, 4)
     costs = handler_costs()
     codec = codec_us_per_frame_upy()
     up, down = uart_utilisation()
     if progress:
-        progress(2, 2)
+        progress(2, 4)
+    cpu = cpu_budget()
+    if progress:
+        progress(3, 4)
+    ram = romfs.bench_figures("slave")
+    if progress:
+        progress(4, 4)
     mode = config.DEFAULTS["decode"]
     result = {
         "sim_realtime_factor": round(rtf, 1),
@@ -102,4 +129,6 @@ def run_all(progress=None):
     }
     for (m, path), (_, _, ratio) in sorted(costs.items()):
         result["encoder_handler_cost_ratio_x%d_%s" % (m, path)] = ratio
+    result.update(cpu)
+    result.update(ram)
     return result

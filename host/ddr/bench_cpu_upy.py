@@ -239,13 +239,20 @@ def node_paths(out):
     out["rx_rejected"] = rx_cost(node, uart, bytes(bad) * 20, 20, len(bad)) - len(bad) * out["rx_byte"]
 
 
+def reference(ref):
+    for f in (int_add, float_add, int_mul, float_mul, int_div, float_div):
+        t = best(f, 200000)
+        if t < ref.get(f.__name__, 1e9):
+            ref[f.__name__] = t
+
+
 def main():
     ref = {}
-    for f in (int_add, float_add, int_mul, float_mul, int_div, float_div):
-        ref[f.__name__] = best(f, 200000)
-    unix = {}
+    reference(ref)  # before and after the paths, the best of both: a machine that slows down in between
+    unix = {}       # then charges neither side alone
     callbacks(unix)
     node_paths(unix)
+    reference(ref)
     print(json.dumps({"ref_us": ref, "unix_us": unix}))
 
 

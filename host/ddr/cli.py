@@ -324,9 +324,62 @@ def cmd_sim_serve(args):
     return 0
 
 
+def cmd_sim_budget(args):
+    from sim import budget
+    from sim.slave_sim import Starved
+
+    rows = []
+    for speed in args.speed:
+        try:
+            r = budget.run(speed, duration_s=args.duration, cpu=args.cpu, cpu_factor=args.cpu_factor, seed=args.seed)
+        except Starved as exc:
+            r = {"speed_rad_s": speed, "cpu": args.cpu, "slave_mode": "STARVED", "note": str(exc)}
+        except ValueError as exc:
+            raise DdrError(str(exc)) from None
+        r["cpu_left_percent"] = round(100.0 - r["cpu_load_percent"], 1) if "cpu_load_percent" in r else None
+        r["verdict"] = _budget_verdict(r)
+        rows.append(r)
+        if not args.json:
+            _progress(len(rows), len(args.speed))
+    if args.json:
+        print(to_json(rows if len(rows) > 1 else rows[0]))
+    else:
+        print_table(rows, ["speed_rad_s", "cpu", "cpu_load_percent", "cpu_callbacks_percent", "cpu_main_percent",
+                           "tick_overruns", "tick_jitter_max_us", "counts_lost", "telemetry_hz", "heartbeat_hz",
+                           "verdict"])
+    return 0
+
+
+def _budget_verdict(r):
+    """The budget of BRIEF section 8: 0 overruns, jitter < 20 % of the period, no count lost, >= 15 % CPU left."""
+    if r.get("slave_mode") == "STARVED":
+        return "starved"
+    bad = []
+    if r["tick_overruns"]:
+        bad.append("overruns")
+    if r["tick_jitter_max_us"] >= 0.2 * r["tick_period_us"]:
+        bad.append("jitter")
+    if r["counts_lost"]:
+        bad.append("counts")
+    if r["cpu_load_percent"] > 85.0:
+        bad.append("cpu")
+    return "ok" if not bad else "over: " + ",".join(bad)
+
+
 def cmd_bench(args):
     from ddr import bench
 
+    if args.calibrate:
+        from ddr import cpucal
+
+        result = cpucal.measure()
+        path = cpucal.write(result)
+        print("wrote %s (factors: %s)" % (path, result["factor"]))
+        print_table([{"path": k, "unix_us": result["unix_us"].get(k), "central_us": v,
+                      "pessimistic_us": result["board_us"]["pessimistic"][k]}
+                     for k, v in sorted(result["board_us"]["central"].items())],
+                    ["path", "unix_us", "central_us", "pessimistic_us"])
+        return 0
     result = bench.run_all(progress=_progress)
     if args.json:
         print(to_json(result))
@@ -389,6 +442,17 @@ def build_parser():
     flt.add_argument("--json", action="store_true")
     flt.set_defaults(func=cmd_sim_faults)
 
+    bud = sim.add_parser("budget", help="the slave's CPU budget: both wheels at a speed, the link at its rates")
+    bud.add_argument("--speed", type=POSITIVE, nargs="+", default=[30.0, 40.0, 45.0, 50.0],
+                     help="wheel speeds, rad/s (default 30 40 45 50)")
+    bud.add_argument("--cpu", choices=("central", "pessimistic"), default="pessimistic",
+                     help="end of the CPU calibration (default pessimistic)")
+    bud.add_argument("--cpu-factor", type=POSITIVE, default=1.0, help="scale every CPU cost (default 1)")
+    bud.add_argument("--duration", type=POSITIVE, default=3.0, help="seconds measured after 1 s to settle")
+    bud.add_argument("--seed", type=SEED, default=0)
+    bud.add_argument("--json", action="store_true", help="print JSON")
+    bud.set_defaults(func=cmd_sim_budget)
+
     serve = sim.add_parser("serve", help="the simulated slave on a pty, for any serial program to open")
     serve.add_argument("--seed", type=SEED, default=0)
     serve.add_argument("--store", metavar="PATH", help="the slave's settings file (default: a fresh temporary one)")
@@ -419,8 +483,10 @@ def build_parser():
     tu.add_argument("--out", metavar="GAINS.json")
     tu.set_defaults(func=cmd_tune)
 
-    bench = sub.add_parser("bench", help="performance figures (simulator speed, encoder handler cost)")
-    bench.add_argument("--json", action="store_true")
+    bench = sub.add_parser("bench", help="performance figures (simulator speed, handler cost, CPU and RAM budgets)")
+    bench.add_argument("--json", action="store_true", help="print one JSON object")
+    bench.add_argument("--calibrate", action="store_true",
+                       help="re-measure the firmware's CPU costs and rewrite sim/cpu_costs.json (docs/cpu.md)")
     bench.set_defaults(func=cmd_bench)
     return p
 
