@@ -22,33 +22,31 @@ LINK_STATS = 0x32
 SET_MODE = 0x40
 ESTOP = 0x41
 
-# id: struct format (little-endian) and schema byte. The schema byte is the CRC fold of "NAME format fields"; the
-# names and field names live with the host tools (ddr.protocol), which recompute every byte in a test, so the board
+# id: struct format (little-endian). Names and field names live with the host tools (ddr.protocol), so the board
 # carries only what it executes (RAM is the ESP8266's scarcest resource).
-_TABLE = (
-    (HEARTBEAT, "<IBBB", 240),
-    (SET_SPEED, "<hhH", 66),
-    (SET_GAINS, "<Biii", 247),
-    (GET_GAINS, "<B", 87),
-    (GAINS, "<Biii", 109),
-    (SET_CONFIG, "<BBBBBHHH", 35),
-    (GET_CONFIG, "<B", 239),
-    (CONFIG, "<BBBBBHHH", 191),
-    (SET_DUTY, "<hhH", 79),
-    (TELEMETRY, "<IhhhhiihhBB", 146),
-    (ACK, "<BBB", 76),
-    (ERROR, "<BHH", 154),
-    (LINK_STATS, "<HHHHHHHH", 101),
-    (SET_MODE, "<BB", 58),
-    (ESTOP, "<B", 111),
-)
+FORMATS = {
+    HEARTBEAT: "<IBBB",
+    SET_SPEED: "<hhH",
+    SET_GAINS: "<Biii",
+    GET_GAINS: "<B",
+    GAINS: "<Biii",
+    SET_CONFIG: "<BBBBBHHH",
+    GET_CONFIG: "<B",
+    CONFIG: "<BBBBBHHH",
+    SET_DUTY: "<hhH",
+    TELEMETRY: "<IhhhhiihhBB",
+    ACK: "<BBB",
+    ERROR: "<BHH",
+    LINK_STATS: "<HHHHHHHH",
+    SET_MODE: "<BB",
+    ESTOP: "<B",
+}
 
 # ACK results
 OK = 0
 BAD_ARG = 1
 BAD_STATE = 2
-UNSUPPORTED = 3
-BUSY = 4
+UNSUPPORTED = 3  # (4 BUSY is reserved: docs/protocol.md)
 
 # modes (HEARTBEAT.mode, TELEMETRY.mode, SET_MODE.mode)
 DISARMED = 0
@@ -65,20 +63,45 @@ FLAG_LINK_LOST = 0x04  # no valid frame for the link timeout: motors off
 FLAG_SATURATED = 0x08  # a wheel's PI output is at its limit
 FLAG_MISSED_EDGES = 0x10  # the decoder has counted impossible transitions
 
-SCHEMAS = bytearray(256)
-SIZES = bytearray(b"\xff" * 256)  # payload length per id, 255 = unknown id
-FORMATS = {}
-for _row in _TABLE:
-    FORMATS[_row[0]] = _row[1]
-    SIZES[_row[0]] = struct.calcsize(_row[1])
-    SCHEMAS[_row[0]] = _row[2]
-del _row
-
-
-def pack_into(msg_id, buf, *values):
-    """Payload of msg_id into buf (a bytearray of frame.MAX_PAYLOAD); returns its length."""
-    struct.pack_into(FORMATS[msg_id], buf, 0, *values)
-    return SIZES[msg_id]
+# Lookup tables indexed by msg_id, as bytes constants: under ROMFS they stay in flash (bytearrays built at import
+# would take 512 bytes of RAM). tests/properties/test_protocol_properties.py recomputes every entry: each size from
+# FORMATS, each schema byte as the CRC fold of ddr.protocol's "NAME format fields" text.
+SIZES = (  # payload length per id, 255 = unknown id
+    b"\xff\x07\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0x00..0x0F
+    b"\x06\x0d\x01\x0d\x0b\x01\x0b\x06\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0x10..0x1F
+    b"\x1a\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0x20..0x2F
+    b"\x03\x05\x10\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0x30..0x3F
+    b"\x02\x01\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0x40..0x4F
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0x50..0x5F
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0x60..0x6F
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0x70..0x7F
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0x80..0x8F
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0x90..0x9F
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0xA0..0xAF
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0xB0..0xBF
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0xC0..0xCF
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0xD0..0xDF
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0xE0..0xEF
+    b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff"  # ids 0xF0..0xFF
+)
+SCHEMAS = (  # schema byte per id (0: unknown id)
+    b"\x00\xf0\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0x00..0x0F
+    b"\x42\xf7\x57\x6d\x23\xef\xbf\x4f\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0x10..0x1F
+    b"\x92\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0x20..0x2F
+    b"\x4c\x9a\x65\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0x30..0x3F
+    b"\x3a\x6f\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0x40..0x4F
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0x50..0x5F
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0x60..0x6F
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0x70..0x7F
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0x80..0x8F
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0x90..0x9F
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0xA0..0xAF
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0xB0..0xBF
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0xC0..0xCF
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0xD0..0xDF
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0xE0..0xEF
+    b"\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00"  # ids 0xF0..0xFF
+)
 
 
 def unpack(msg_id, body):
@@ -108,7 +131,7 @@ class Encoder:
         return v
 
     def encode(self, msg_id, values, flags=0):
-        pack_into(msg_id, self.payload, *values)
+        struct.pack_into(FORMATS[msg_id], self.payload, 0, *values)
         return self.finish(msg_id, flags)
 
 

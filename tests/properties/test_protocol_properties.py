@@ -163,8 +163,10 @@ def test_one_fault_costs_at_most_two_frames(msgs, kind, data):
 
 
 def test_schema_bytes_differ_for_a_changed_layout():
-    a = frame.schema_byte("SET_SPEED hhH left_crad_s right_crad_s ttl_ms")  # ddr.protocol.schema_text(0x10)
-    b = frame.schema_byte("SET_SPEED hhH left_mm_s right_mm_s ttl_ms")
+    from ddr import protocol
+
+    a = protocol.fold("SET_SPEED hhH left_crad_s right_crad_s ttl_ms")  # ddr.protocol.schema_text(0x10)
+    b = protocol.fold("SET_SPEED hhH left_mm_s right_mm_s ttl_ms")
     assert a == M.SCHEMAS[M.SET_SPEED] and a != b
     assert struct.calcsize(M.FORMATS[M.TELEMETRY]) + frame.HEADER + 2 <= frame.MAX_BODY
 
@@ -176,6 +178,17 @@ def test_the_boards_schema_bytes_match_the_layout_texts():
     for msg_id in M.FORMATS:
         assert M.SCHEMAS[msg_id] == protocol.schema_byte(msg_id), protocol.name(msg_id)
         assert len(protocol.fields(msg_id)) == len(M.FORMATS[msg_id]) - 1
+
+
+def test_the_boards_lookup_tables_follow_the_formats():
+    # SIZES and SCHEMAS are bytes constants written out in messages.py: every id has its payload size and a
+    # schema byte, and every other id is unknown (size 255, schema 0)
+    assert len(M.SIZES) == len(M.SCHEMAS) == 256
+    for msg_id in range(256):
+        if msg_id in M.FORMATS:
+            assert M.SIZES[msg_id] == struct.calcsize(M.FORMATS[msg_id]) <= frame.MAX_PAYLOAD, msg_id
+        else:
+            assert (M.SIZES[msg_id], M.SCHEMAS[msg_id]) == (255, 0), msg_id
 
 
 class _ByteSource:
