@@ -4,45 +4,76 @@
 # Body before COBS: ver_flags u8 | msg_id u8 | seq u8 | len u8 | payload (len) | crc u16 LE, the CRC taken over
 # everything before it plus the message's schema byte, so two builds that disagree on a layout reject each other.
 # Shared by the firmware and the host tools (imported, never copied); runs under CPython and MicroPython.
-from array import array
+try:
+    from micropython import const
+except ImportError:  # CPython: const is the identity
+    def const(x):  # type: ignore[misc]
+        return x
 
-VERSION = 1
-FLAG_ACK_REQ = 0x01
-FLAG_AUTH = 0x02  # reserved for the host link's authentication; not accepted on this build
-_KNOWN_FLAGS = FLAG_ACK_REQ
-HEADER = 4
-MAX_PAYLOAD = 32
-MAX_BODY = HEADER + MAX_PAYLOAD + 2
-MAX_WIRE = MAX_BODY + 3  # COBS adds one byte (bodies are shorter than 254), plus the two delimiters
-_MAX_COBS = MAX_BODY + 1  # the most bytes a valid frame has between its delimiters
-PAYLOAD_AT = 2 + HEADER  # where encode() builds the payload in its output buffer
+VERSION = const(1)
+FLAG_ACK_REQ = const(0x01)
+FLAG_AUTH = const(0x02)  # reserved for the host link's authentication; not accepted on this build
+_KNOWN_FLAGS = const(FLAG_ACK_REQ)
+HEADER = const(4)
+MAX_PAYLOAD = const(32)
+MAX_BODY = const(HEADER + MAX_PAYLOAD + 2)
+MAX_WIRE = const(MAX_BODY + 3)  # COBS adds one byte (bodies are shorter than 254), plus the two delimiters
+_MAX_COBS = const(MAX_BODY + 1)  # the most bytes a valid frame has between its delimiters
+PAYLOAD_AT = const(2 + HEADER)  # where encode() builds the payload in its output buffer
 
-
-def _table():
-    t = array("H", [0] * 256)
-    for i in range(256):
-        crc = i
-        for _ in range(8):
-            crc = (crc >> 1) ^ 0x8408 if crc & 1 else crc >> 1
-        t[i] = crc
-    return t
-
-
-_CRC_TABLE = _table()
+# The CRC's byte table (reflected polynomial 0x8408: entry i is i shifted out through eight rounds), split into
+# its low and high bytes. As bytes constants they stay in flash under ROMFS, where an array("H") built at import
+# took 512 bytes of RAM; keeping the CRC as two byte-wide halves (lo, hi) costs no more per byte than the 16-bit
+# table did and leaves its two bytes ready to store. tests/firmware/test_frame.py recomputes both tables.
+_CRC_LO = (  # low bytes
+    b"\x00\x89\x12\x9b\x24\xad\x36\xbf\x48\xc1\x5a\xd3\x6c\xe5\x7e\xf7"
+    b"\x81\x08\x93\x1a\xa5\x2c\xb7\x3e\xc9\x40\xdb\x52\xed\x64\xff\x76"
+    b"\x02\x8b\x10\x99\x26\xaf\x34\xbd\x4a\xc3\x58\xd1\x6e\xe7\x7c\xf5"
+    b"\x83\x0a\x91\x18\xa7\x2e\xb5\x3c\xcb\x42\xd9\x50\xef\x66\xfd\x74"
+    b"\x04\x8d\x16\x9f\x20\xa9\x32\xbb\x4c\xc5\x5e\xd7\x68\xe1\x7a\xf3"
+    b"\x85\x0c\x97\x1e\xa1\x28\xb3\x3a\xcd\x44\xdf\x56\xe9\x60\xfb\x72"
+    b"\x06\x8f\x14\x9d\x22\xab\x30\xb9\x4e\xc7\x5c\xd5\x6a\xe3\x78\xf1"
+    b"\x87\x0e\x95\x1c\xa3\x2a\xb1\x38\xcf\x46\xdd\x54\xeb\x62\xf9\x70"
+    b"\x08\x81\x1a\x93\x2c\xa5\x3e\xb7\x40\xc9\x52\xdb\x64\xed\x76\xff"
+    b"\x89\x00\x9b\x12\xad\x24\xbf\x36\xc1\x48\xd3\x5a\xe5\x6c\xf7\x7e"
+    b"\x0a\x83\x18\x91\x2e\xa7\x3c\xb5\x42\xcb\x50\xd9\x66\xef\x74\xfd"
+    b"\x8b\x02\x99\x10\xaf\x26\xbd\x34\xc3\x4a\xd1\x58\xe7\x6e\xf5\x7c"
+    b"\x0c\x85\x1e\x97\x28\xa1\x3a\xb3\x44\xcd\x56\xdf\x60\xe9\x72\xfb"
+    b"\x8d\x04\x9f\x16\xa9\x20\xbb\x32\xc5\x4c\xd7\x5e\xe1\x68\xf3\x7a"
+    b"\x0e\x87\x1c\x95\x2a\xa3\x38\xb1\x46\xcf\x54\xdd\x62\xeb\x70\xf9"
+    b"\x8f\x06\x9d\x14\xab\x22\xb9\x30\xc7\x4e\xd5\x5c\xe3\x6a\xf1\x78"
+)
+_CRC_HI = (  # high bytes
+    b"\x00\x11\x23\x32\x46\x57\x65\x74\x8c\x9d\xaf\xbe\xca\xdb\xe9\xf8"
+    b"\x10\x01\x33\x22\x56\x47\x75\x64\x9c\x8d\xbf\xae\xda\xcb\xf9\xe8"
+    b"\x21\x30\x02\x13\x67\x76\x44\x55\xad\xbc\x8e\x9f\xeb\xfa\xc8\xd9"
+    b"\x31\x20\x12\x03\x77\x66\x54\x45\xbd\xac\x9e\x8f\xfb\xea\xd8\xc9"
+    b"\x42\x53\x61\x70\x04\x15\x27\x36\xce\xdf\xed\xfc\x88\x99\xab\xba"
+    b"\x52\x43\x71\x60\x14\x05\x37\x26\xde\xcf\xfd\xec\x98\x89\xbb\xaa"
+    b"\x63\x72\x40\x51\x25\x34\x06\x17\xef\xfe\xcc\xdd\xa9\xb8\x8a\x9b"
+    b"\x73\x62\x50\x41\x35\x24\x16\x07\xff\xee\xdc\xcd\xb9\xa8\x9a\x8b"
+    b"\x84\x95\xa7\xb6\xc2\xd3\xe1\xf0\x08\x19\x2b\x3a\x4e\x5f\x6d\x7c"
+    b"\x94\x85\xb7\xa6\xd2\xc3\xf1\xe0\x18\x09\x3b\x2a\x5e\x4f\x7d\x6c"
+    b"\xa5\xb4\x86\x97\xe3\xf2\xc0\xd1\x29\x38\x0a\x1b\x6f\x7e\x4c\x5d"
+    b"\xb5\xa4\x96\x87\xf3\xe2\xd0\xc1\x39\x28\x1a\x0b\x7f\x6e\x5c\x4d"
+    b"\xc6\xd7\xe5\xf4\x80\x91\xa3\xb2\x4a\x5b\x69\x78\x0c\x1d\x2f\x3e"
+    b"\xd6\xc7\xf5\xe4\x90\x81\xb3\xa2\x5a\x4b\x79\x68\x1c\x0d\x3f\x2e"
+    b"\xe7\xf6\xc4\xd5\xa1\xb0\x82\x93\x6b\x7a\x48\x59\x2d\x3c\x0e\x1f"
+    b"\xf7\xe6\xd4\xc5\xb1\xa0\x92\x83\x7b\x6a\x58\x49\x3d\x2c\x1e\x0f"
+)
 
 
 def crc16(data, start=0, end=None, crc=0xFFFF):
     """CRC-16/MCRF4XX (poly 0x1021 reflected, init 0xFFFF, no final XOR) of data[start:end]."""
-    t = _CRC_TABLE
+    lo_t = _CRC_LO
+    hi_t = _CRC_HI
+    lo = crc & 0xFF
+    hi = crc >> 8
     for i in range(start, len(data) if end is None else end):
-        crc = (crc >> 8) ^ t[(crc ^ data[i]) & 0xFF]
-    return crc
-
-
-def schema_byte(text):
-    """The schema byte of a message from its layout text (MAVLink's CRC_EXTRA fold)."""
-    c = crc16(text.encode())
-    return (c & 0xFF) ^ (c >> 8)
+        j = lo ^ data[i]
+        lo = hi ^ lo_t[j]
+        hi = hi_t[j]
+    return lo | hi << 8
 
 
 def encode(msg_id, seq, payload, n, schema, out, flags=0):
@@ -59,10 +90,18 @@ def encode(msg_id, seq, payload, n, schema, out, flags=0):
         for i in range(n):
             out[PAYLOAD_AT + i] = payload[i]
     end = PAYLOAD_AT + n
-    crc = crc16(out, b, end)
-    crc = (crc >> 8) ^ _CRC_TABLE[(crc ^ schema) & 0xFF]
-    out[end] = crc & 0xFF
-    out[end + 1] = crc >> 8
+    # the CRC over the body, then over the schema byte (crc16() inline: a call costs the board more than a byte)
+    lo_t = _CRC_LO
+    hi_t = _CRC_HI
+    lo = 0xFF
+    hi = 0xFF
+    for i in range(b, end):
+        j = lo ^ out[i]
+        lo = hi ^ lo_t[j]
+        hi = hi_t[j]
+    j = lo ^ schema
+    out[end] = hi ^ lo_t[j]
+    out[end + 1] = hi_t[j]
     end += 2
     # COBS: bodies are shorter than 254 bytes, so there is no 255-code block and no byte moves
     out[0] = 0
@@ -192,9 +231,16 @@ class Parser:
             self.bad_len += 1
             return
         end = 1 + HEADER + size
-        crc = crc16(acc, 1, end)
-        crc = (crc >> 8) ^ _CRC_TABLE[(crc ^ self._schemas[msg_id]) & 0xFF]
-        if acc[end] != crc & 0xFF or acc[end + 1] != crc >> 8:
+        lo_t = _CRC_LO  # crc16() inline, as in encode()
+        hi_t = _CRC_HI
+        lo = 0xFF
+        hi = 0xFF
+        for i in range(1, end):
+            j = lo ^ acc[i]
+            lo = hi ^ lo_t[j]
+            hi = hi_t[j]
+        j = lo ^ self._schemas[msg_id]
+        if acc[end] != hi ^ lo_t[j] or acc[end + 1] != hi_t[j]:
             self.crc_err += 1
             return
         self.frames += 1

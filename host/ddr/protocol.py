@@ -37,5 +37,12 @@ def schema_text(msg_id):
     return "%s %s %s" % (NAMES[msg_id][0], M.FORMATS[msg_id][1:], NAMES[msg_id][1])
 
 
+def fold(text):
+    """The schema byte of a layout text: its CRC folded to 8 bits (MAVLink's CRC_EXTRA fold). The board carries
+    only the results (common.messages.SCHEMAS)."""
+    c = frame.crc16(text.encode())
+    return (c & 0xFF) ^ (c >> 8)
+
+
 def schema_byte(msg_id):
-    return frame.schema_byte(schema_text(msg_id))
+    return fold(schema_text(msg_id))

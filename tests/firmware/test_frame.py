@@ -13,6 +13,31 @@ def test_crc16_mcrf4xx_check_value():
     assert frame.crc16(b"123456789") == 0x6F91
 
 
+def test_the_crc_tables_are_the_reflected_polynomial():
+    # frame.py writes the byte table out as two bytes constants (low and high halves): recompute every entry
+    for i in range(256):
+        crc = i
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0x8408 if crc & 1 else crc >> 1
+        assert frame._CRC_LO[i] == crc & 0xFF and frame._CRC_HI[i] == crc >> 8, i
+    assert len(frame._CRC_LO) == len(frame._CRC_HI) == 256
+
+
+def test_crc16_bit_by_bit():
+    # the table-driven CRC against the definition, over every start value's low and high byte paths
+    def slow(data, crc=0xFFFF):
+        for b in data:
+            crc ^= b
+            for _ in range(8):
+                crc = (crc >> 1) ^ 0x8408 if crc & 1 else crc >> 1
+        return crc
+
+    data = bytes(range(256)) + b"\x00\xff" * 8
+    assert frame.crc16(data) == slow(data)
+    for crc in (0, 1, 0x00FF, 0xFF00, 0x1234, 0xFFFF):
+        assert frame.crc16(data, 3, 40, crc) == slow(data[3:40], crc), crc
+
+
 def test_exact_bytes_of_a_set_speed_frame():
     e = M.Encoder()
     wire = bytes(e.encode(M.SET_SPEED, (4500, -4500, 300)))
