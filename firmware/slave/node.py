@@ -21,7 +21,7 @@ TELEMETRY_TICKS = 2  # 50 Hz at 100 Hz
 HEARTBEAT_TICKS = 20  # 5 Hz: TELEMETRY (mode, status) at 50 Hz already says the slave is alive
 STATS_TICKS = 100  # 1 Hz
 ERROR_TICKS = 50  # ERROR frames at most 2 Hz
-LINK_GUARD_US = 3000  # no link work when the next tick is closer than this: the longest link pass fits in it
+LINK_GUARD_US = 2500  # no link work when the next tick is closer: a longer link pass makes the tick late by the rest
 RX_BYTES_PER_PASS = 16  # bytes read per pass (one SET_SPEED or HEARTBEAT frame)
 # ERROR codes
 ERR_STORE = 1  # a setting applied but could not be saved
@@ -35,7 +35,7 @@ SPEED_LIMIT_CRAD_S = 10000  # |SET_SPEED| above 100 rad/s is refused as a bad ar
 # The rated top speed: the fastest both wheels can turn with the CPU budget held at the pessimistic end of the
 # calibration (0 overruns, jitter < 20 %, no count lost, >= 15 % CPU left: docs/cpu.md). Commands beyond it are
 # clamped to it, not refused: a position loop that asks for more gets the most the slave can count.
-RATED_TOP_SPEED_CRAD_S = 4500
+RATED_TOP_SPEED_CRAD_S = 4000
 _ESTIMATORS = ("ma", "pll")
 _TELEMETRY_FMT = M.FORMATS[M.TELEMETRY]
 _HEARTBEAT_FMT = M.FORMATS[M.HEARTBEAT]
@@ -436,15 +436,19 @@ class SlaveNode:
             s |= M.FLAG_SATURATED
         if wl.decoder.missed or wr.decoder.missed:
             s |= M.FLAG_MISSED_EDGES
+        # speeds in 0.01 rad/s, saturated to i16 (inline: a helper call would cost the board ~25 us, four times)
+        a = int(wl.setpoint * 100.0)
+        b = int(wr.setpoint * 100.0)
+        c = int(wl.speed * 100.0)
+        d = int(wr.speed * 100.0)
         tx = self.tx
         struct.pack_into(_TELEMETRY_FMT, tx.payload, 0, self.clock.ticks_diff(now, self._t0) & 0x3FFFFFFF,
-                         _crad(wl.setpoint), _crad(wr.setpoint), _crad(wl.speed), _crad(wr.speed),
+                         a if -32768 <= a <= 32767 else (32767 if a > 0 else -32768),
+                         b if -32768 <= b <= 32767 else (32767 if b > 0 else -32768),
+                         c if -32768 <= c <= 32767 else (32767 if c > 0 else -32768),
+                         d if -32768 <= d <= 32767 else (32767 if d > 0 else -32768),
                          wl.sign * wl.decoder.count, wr.sign * wr.decoder.count, wl.motor.duty, wr.motor.duty,
                          mode, s)
         self.uart.write(tx.finish(M.TELEMETRY))
 
 
-def _crad(w):
-    # rad/s to 0.01 rad/s, saturated to i16 (a wheel speed never comes near: only a broken estimate would)
-    v = int(w * 100.0)
-    return 32767 if v > 32767 else (-32768 if v < -32768 else v)

@@ -72,23 +72,21 @@ class PI:
 
     def update(self, setpoint, measured, dt):
         e = setpoint - measured
-        v = self.kp * e + self.integral
+        i = self.integral
+        v = self.kp * e + i
         if v - v != 0.0:  # NaN or infinity (both give NaN here; every finite v gives exactly 0)
             return self._fault()
-        u = v
-        if u > self.out_max:
-            u = self.out_max
-        elif u < self.out_min:
-            u = self.out_min
+        hi = self.out_max
+        lo = self.out_min
+        u = hi if v > hi else (lo if v < lo else v)
         awc = self.awc
-        i = self.integral
         if awc == AWC_STATIC:
             g = self.awc_gain * dt
             if g > 1.0:  # a late tick: feed back at most the whole excess, never overcorrect past the limit
                 g = 1.0
             i += self.ki * e * dt + g * (u - v)
         elif awc == AWC_CLAMP:
-            if not ((v > self.out_max and e > 0) or (v < self.out_min and e < 0)):
+            if not ((v > hi and e > 0) or (v < lo and e < 0)):
                 i += self.ki * e * dt
         else:
             i += self.ki * e * dt

@@ -36,11 +36,12 @@ def micropython():
     return path
 
 
-def run_upy(script, what):
+def run_upy(script, what, heapsize=None):
     """Stdout of one of this package's MicroPython benchmark scripts, run on the firmware's sources."""
     env = dict(os.environ, MICROPYPATH="%s:%s" % (ROOT / "firmware", ROOT))
-    p = subprocess.run([micropython(), str(Path(__file__).with_name(script))], env=env, capture_output=True,
-                       text=True, timeout=600)
+    heap = ["-X", "heapsize=%s" % heapsize] if heapsize else []
+    p = subprocess.run([micropython()] + heap + [str(Path(__file__).with_name(script))], env=env,
+                       capture_output=True, text=True, timeout=600)
     if p.returncode != 0:
         last = ((p.stdout + p.stderr).strip().splitlines() or ["?"])[-1]
         raise DdrError("%s benchmark failed under micropython: %s" % (what, last))

@@ -207,7 +207,8 @@ def node_paths(out):
                 f(*args)
         return best(run, 2000)
 
-    for name, msg_id, values in (("ACK", M.ACK, (M.SET_MODE, 1, 0)), ("ERROR", M.ERROR, (2, 0, 1)),
+    out["tx_ACK"] = call(node._ack, (M.SET_MODE, 1, 0))
+    for name, msg_id, values in (("ERROR", M.ERROR, (2, 0, 1)),
                                  ("GAINS", M.GAINS, (0, 519000, 8650000, 300000)),
                                  ("CONFIG", M.CONFIG, (1, 0, 2, 100, 2, 300, 1023, 0))):
         out["tx_" + name] = call(node._send, (msg_id, values))

@@ -163,14 +163,21 @@ def cmd_sim_encoders(args):
     from ddr import encbudget
 
     irq = {"gc_interval_us": args.gc_interval_ms * 1000.0} if args.gc_interval_ms else None
+    if irq and args.gc_interval_ms <= 1.0:
+        raise DdrError("--gc-interval-ms must be more than the 1 ms a GC pause lasts")
     rows = encbudget.table(duration_s=args.duration, irq=irq, hint=not args.no_hint, progress=_progress)
+    if args.rated is None:
+        from slave import node
+
+        args.rated = node.RATED_TOP_SPEED_CRAD_S / 100.0
     best = encbudget.default_mode(rows, args.rated)
     if args.json:
         print(to_json({"rows": rows, "rated_rad_s": args.rated, "default_mode": best}))
     else:
-        print_table(rows, ["mode", "speed_rad_s", "counts_lost", "ideal_counts", "irq_dropped", "missed_transitions",
-                           "queue_max"])
-        print("finest mode with no loss up to 1.1 x %g rad/s: %s" % (args.rated, "x%d" % best if best else "none"))
+        print_table(rows, ["mode", "speed_rad_s", "starved", "counts_lost", "ideal_counts", "irq_dropped",
+                           "missed_transitions", "queue_max", "callbacks_cpu_percent"])
+        print("finest mode with no loss up to 1.1 x %g rad/s and the CPU budget held at it (pessimistic costs): %s"
+              % (args.rated, "x%d" % best if best else "none"))
     return 0
 
 
@@ -422,7 +429,8 @@ def build_parser():
 
     enc = sim.add_parser("encoders", help="counts lost per decode mode and speed under the IRQ model")
     enc.add_argument("--duration", type=POSITIVE, default=2.0, help="seconds per speed (default 2)")
-    enc.add_argument("--rated", type=POSITIVE, default=50.0, help="rated top wheel speed, rad/s (default 50)")
+    enc.add_argument("--rated", type=POSITIVE, default=None,
+                     help="rated top wheel speed, rad/s (default: the firmware's, docs/cpu.md)")
     enc.add_argument("--gc-interval-ms", type=NONNEG, default=0.0, help="background GC pause every N ms (0: none)")
     enc.add_argument("--no-hint", action="store_true", help="always read the direction from the channels")
     enc.add_argument("--json", action="store_true")

@@ -22,6 +22,7 @@ FLOAT_PATHS = ("tick",)  # float arithmetic dominates: scaled by the float loops
 # Not measurable off the board: a settings write (LittleFS on the ESP8266's SPI flash: a 4 KB sector erase is
 # typically 30-50 ms; the write and the rename add a few ms). No callback runs meanwhile (flash cache off).
 STORE_SAVE_US = {"central": 40000.0, "pessimistic": 80000.0}
+HEAPSIZE = "256k"
 
 
 def firmware_digest(root=ROOT):
@@ -69,7 +70,8 @@ def table(measured):
 def measure(runs=3):
     """The unix-port timings, the median of `runs` runs of the benchmark script per figure (a busy machine slows
     single runs; the ratio to the reference loops of the same run is what counts, so runs are scaled one by one)."""
-    tables = [table(json.loads(run_upy("bench_cpu_upy.py", "CPU calibration"))) for _ in range(runs)]
+    # a modest heap, as the board's: in a big one, code that allocates (floats, frames) measures slower and varies
+    tables = [table(json.loads(run_upy("bench_cpu_upy.py", "CPU calibration", HEAPSIZE))) for _ in range(runs)]
     out = tables[0]
     for end in ("central", "pessimistic"):
         for path in out["board_us"][end]:

@@ -10,9 +10,10 @@ FAST_MOTOR = {"order": 1, "K": 0.08, "tau_s": 0.1, "deadzone_duty": 82.0, "omega
 SPEEDS = (10, 20, 30, 40, 45, 50, 55, 60)
 
 
-def measure(mode, speed, duration_s=2.0, seed=0, irq=None, hint=True):
+def measure(mode, speed, duration_s=2.0, seed=0, irq=None, hint=True, cpu="pessimistic"):
+    """One row; at the pessimistic end of the CPU calibration by default: a mode the board may not serve is out."""
     sim = SlaveSim(config={"decode": mode, "direction_hint": hint}, motors={"l": FAST_MOTOR, "r": FAST_MOTOR},
-                   irq=irq, seed=seed)
+                   irq=irq, seed=seed, cpu=cpu)
     m = FAST_MOTOR
     sim.hold_duties(speed / m["K"] + m["deadzone_duty"], 0.97 * speed / m["K"] + m["deadzone_duty"])
     starved = False
@@ -30,6 +31,7 @@ def measure(mode, speed, duration_s=2.0, seed=0, irq=None, hint=True):
         "irq_dropped": sim.irq.dropped,
         "missed_transitions": int(sum(w.decoder.missed for w in sim.loop.wheels)),
         "queue_max": sim.irq.queue_max,
+        "callbacks_cpu_percent": None if starved else round(sim.cpu_report()["callbacks_percent"], 1),
     }
 
 
@@ -43,10 +45,25 @@ def table(modes=(4, 2, 1), speeds=SPEEDS, duration_s=2.0, irq=None, hint=True, p
     return rows
 
 
-def default_mode(rows, rated_rad_s, margin=1.1):
-    """The finest mode that loses no count at every measured speed up to margin * rated."""
+def budget_holds(mode, rated_rad_s, cpu="pessimistic", duration_s=1.0):
+    """Whether the whole slave, link at its rates, holds the CPU budget in `mode` at the rated speed."""
+    from sim import budget
+    from sim.slave_sim import Starved
+
+    try:
+        r = budget.run(rated_rad_s, duration_s=duration_s, settle_s=0.5, cpu=cpu, config={"decode": mode})
+    except Starved:
+        return False
+    return (r["tick_overruns"] == 0 and r["tick_jitter_max_us"] < 0.2 * r["tick_period_us"] and not r["counts_lost"]
+            and r["cpu_load_percent"] <= 85.0)
+
+
+def default_mode(rows, rated_rad_s, margin=1.1, cpu="pessimistic"):
+    """The finest mode that loses no count at every measured speed up to margin * rated, and in which the whole
+    slave holds its CPU budget at the rated speed."""
     for mode in (4, 2, 1):
         mine = [r for r in rows if r["mode"] == mode and r["speed_rad_s"] <= rated_rad_s * margin]
-        if mine and all(r["counts_lost"] == 0 and not r.get("starved") for r in mine):
+        if mine and all(r["counts_lost"] == 0 and not r.get("starved") for r in mine) \
+                and budget_holds(mode, rated_rad_s, cpu):
             return mode
     return None

@@ -54,8 +54,10 @@ def test_the_board_uart_waits_for_a_gap_when_asked_for_more_than_it_has():
 def test_fast_forwarded_passes_agree_with_running_every_pass():
     a = budget.run(RATED, duration_s=0.5, settle_s=0.3, cpu="pessimistic")
     b = budget.run(RATED, duration_s=0.5, settle_s=0.3, cpu="pessimistic", exact_passes=True)
-    for k in ("tick_overruns", "counts_lost", "telemetry_hz", "heartbeat_hz", "ticks_per_s", "slave_mode"):
+    for k in ("tick_overruns", "counts_lost", "slave_mode"):
         assert a[k] == b[k], k
+    for k in ("telemetry_hz", "heartbeat_hz", "ticks_per_s"):  # the window's ends may split a tick differently
+        assert abs(a[k] - b[k]) <= 2.5, k
     assert abs(a["cpu_load_percent"] - b["cpu_load_percent"]) < 1.0
     assert abs(a["tick_jitter_max_us"] - b["tick_jitter_max_us"]) < 600  # within one pass
 
