@@ -119,7 +119,8 @@ def cmd_sim_run(args):
 
     motors = models.load_model(args.model) if args.model else None
     cfg = _sim_config(args, models.load_gains(args.gains) if args.gains else None)
-    result, trace = simrun.run(args.scenario, args.awc, args.target, args.seed, cfg, motors)
+    result, trace = simrun.run(args.scenario, args.awc, args.target, args.seed, cfg, motors, cpu=args.cpu,
+                               cpu_factor=args.cpu_factor)
     if args.csv:
         try:
             trace.write_csv(args.csv)
@@ -409,7 +410,7 @@ def build_parser():
     run.add_argument("--estimator", choices=("pll", "ma"), help="speed estimator (default: firmware's)")
     run.add_argument("--ma-window", type=COUNT, help="moving-average window, ticks")
     run.add_argument("--pll-bandwidth", type=POSITIVE, help="tracking-loop bandwidth, rad/s")
-    run.add_argument("--loop-hz", type=COUNT, help="velocity-loop rate, 100 to 200 Hz")
+    run.add_argument("--loop-hz", type=COUNT, help="velocity-loop rate (the firmware accepts 100 Hz only)")
     run.add_argument("--kp", type=NONNEG, help="PI proportional gain, duty per rad/s (both wheels)")
     run.add_argument("--ki", type=NONNEG, help="PI integral gain, duty per rad (both wheels)")
     run.add_argument("--awc-gain", type=NONNEG, help="static AWC gain, 1/s (both wheels)")
@@ -417,6 +418,9 @@ def build_parser():
     run.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (from ddr sysid)")
     run.add_argument("--gains", metavar="GAINS.json", help="PI and AWC gains (from ddr tune)")
     run.add_argument("--seed", type=SEED, default=0)
+    run.add_argument("--cpu", choices=("central", "pessimistic"), default="central",
+                     help="end of the board's CPU calibration (default central, docs/cpu.md)")
+    run.add_argument("--cpu-factor", type=POSITIVE, default=1.0, help="scale every firmware CPU cost (default 1)")
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.add_argument("--csv", metavar="PATH", help="write the trace as telemetry CSV")
     run.add_argument("--plot", metavar="PNG", help="write a plot")

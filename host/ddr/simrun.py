@@ -3,7 +3,7 @@ from ddr import metrics
 from ddr.errors import DdrError
 from sim import scenarios
 from sim.plant import DEFAULT_MOTOR
-from sim.slave_sim import SlaveSim
+from sim.slave_sim import SlaveSim, Starved
 from slave import config as slave_config
 
 
@@ -15,7 +15,7 @@ def make_scenario(name, target=None, omega_max=None):
     return scenarios.windup(omega_max if omega_max is not None else DEFAULT_MOTOR["omega_max_rad_s"])
 
 
-def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=None):
+def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=None, cpu="central", cpu_factor=1.0):
     """Returns (result dict, trace)."""
     cfg = dict(config or {})
     cfg["awc"] = awc
@@ -24,11 +24,14 @@ def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=N
         motors.get("l", DEFAULT_MOTOR), motors.get("r", DEFAULT_MOTOR)))
     scenario = make_scenario(name, target, omega_max)
     try:
-        sim = SlaveSim(config=cfg, motors=motors, irq=irq, seed=seed)
+        sim = SlaveSim(config=cfg, motors=motors, irq=irq, seed=seed, cpu=cpu, cpu_factor=cpu_factor)
     except ValueError as exc:
         raise DdrError("bad firmware or model setting: %s" % exc) from None
     merged = slave_config.merged(cfg)
-    trace = sim.run(scenario.duration_s, scenario.setpoints)
+    try:
+        trace = sim.run(scenario.duration_s, scenario.setpoints)
+    except Starved as exc:
+        raise DdrError(str(exc)) from None
     t = trace["t_s"]
     per_wheel = {}
     for side in ("l", "r"):
