@@ -1,13 +1,16 @@
 # The slave's fixed-rate velocity loop: per wheel, counts -> speed estimate -> PI -> motor, with tick timing stats.
-import math
+try:
+    from micropython import const
+except ImportError:  # CPython: const is the identity
+    def const(x):  # type: ignore[misc]
+        return x
 
-TWO_PI = 2.0 * math.pi
-# Parking (docs/anti-windup.md): at a zero setpoint, once the wheel has stood still with a small duty for
-# PARK_HOLD_US, the loop coasts the motor and clears the integrator instead of humming in the dead-zone; a non-zero
+# Parking (docs/anti-windup.md): at a zero setpoint, once the wheel has stood still (|speed| <= 1 rad/s, written
+# inline in update(): x1 counts at 100 Hz over the 2-tick average are 0.8 rad/s a count) with a small duty for
+# _PARK_HOLD_US, the loop coasts the motor and clears the integrator instead of humming in the dead-zone; a non-zero
 # setpoint, or the wheel moving, resumes the loop from a clear integrator (as from rest).
-PARK_SPEED_RAD_S = 1.0  # |speed| at or below: stopped (x1 counts at 100 Hz over the 2-tick average: 0.8 rad/s a count)
-PARK_DUTY = 150  # |duty| at or below: not holding anything (the placeholder motor's dead-zone is 82)
-PARK_HOLD_US = 150000
+_PARK_DUTY = const(150)  # |duty| at or below: not holding anything (the placeholder motor's dead-zone is 82)
+_PARK_HOLD_US = const(150000)
 
 
 class Wheel:
@@ -27,9 +30,9 @@ class Wheel:
         self.setpoint = 0.0  # rad/s
         self.speed = 0.0  # rad/s, estimated
         self.enabled = True
-        self.parked = False  # coasting at a zero setpoint, PI cleared (see PARK_*)
+        self.parked = False  # coasting at a zero setpoint, PI cleared (see _PARK_*)
         self._still_us = 0  # how long the wheel has stood still at a zero setpoint with a small duty
-        self._rad_per_count = TWO_PI / decoder.counts_per_rev
+        self._rad_per_count = 6.283185307179586 / decoder.counts_per_rev  # 2 pi
         self._last = decoder.count
         self._fast_prev = 0.0
 
@@ -37,11 +40,25 @@ class Wheel:
         return self.sign * self.decoder.count
 
     def update(self, dt_us):
-        raw = self.decoder.count
-        delta = raw - self._last
-        self._last = raw
+        decoder = self.decoder
+        raw = decoder.count
         if self.use_hint and dt_us > 0:
-            self._update_hint(delta * self._rad_per_count * 1e6 / dt_us)
+            # The direction hint (inline: a call costs the board more than this). fast: rad/s over the last tick,
+            # encoder sign. The hint goes on only where the channels were still read reliably, and off a tick
+            # before the wheel can reach zero (a linear extrapolation over two ticks), so a reversal is always
+            # decoded from the channels; docs/encoders.md has the rule for the thresholds. Only the tick sets it.
+            fast = (raw - self._last) * self._rad_per_count * 1e6 / dt_us
+            pred = 2.0 * fast - self._fast_prev
+            self._fast_prev = fast
+            hint = decoder.hint
+            if hint == 0:
+                if fast > self.hint_on and pred > self.hint_on:
+                    decoder.hint = 1
+                elif fast < -self.hint_on and pred < -self.hint_on:
+                    decoder.hint = -1
+            elif hint * fast < self.hint_off or hint * pred < self.hint_off:
+                decoder.hint = 0
+        self._last = raw
         speed = self.estimator.update(self.sign * raw, dt_us)
         self.speed = speed
         if not self.enabled:
@@ -53,12 +70,12 @@ class Wheel:
             self.motor.coast()
             return
         setpoint = self.setpoint
-        if setpoint == 0.0 and -PARK_SPEED_RAD_S <= speed <= PARK_SPEED_RAD_S:
+        if setpoint == 0.0 and -1.0 <= speed <= 1.0:  # stopped
             if self.parked:
                 return
-            if -PARK_DUTY <= pi.output <= PARK_DUTY:
+            if -_PARK_DUTY <= pi.output <= _PARK_DUTY:
                 self._still_us += dt_us
-                if self._still_us >= PARK_HOLD_US:
+                if self._still_us >= _PARK_HOLD_US:
                     self.parked = True
                     pi.reset()
                     self.motor.coast()
@@ -73,28 +90,6 @@ class Wheel:
             self.motor.coast()
             return
         self.motor.set_duty(duty)
-
-    def _update_hint(self, fast):
-        """fast: rad/s over the last tick, encoder sign. The hint goes on only where the channels were still read
-        reliably, and off a tick before the wheel can reach zero (a linear extrapolation over two ticks), so a
-        reversal is always decoded from the channels; docs/encoders.md has the rule for the thresholds."""
-        pred = 2.0 * fast - self._fast_prev
-        self._fast_prev = fast
-        hint = self.decoder.hint
-        if hint == 0:
-            if fast > self.hint_on and pred > self.hint_on:
-                self.decoder.set_hint(1)
-            elif fast < -self.hint_on and pred < -self.hint_on:
-                self.decoder.set_hint(-1)
-        elif hint * fast < self.hint_off or hint * pred < self.hint_off:
-            self.decoder.set_hint(0)
-
-    def stop(self):
-        self.setpoint = 0.0
-        self.pi.reset()
-        self.motor.coast()
-        self.parked = False
-        self._still_us = 0
 
 
 class VelocityLoop:
@@ -140,7 +135,3 @@ class VelocityLoop:
     def set_setpoints(self, left, right):
         self.wheels[0].setpoint = left
         self.wheels[1].setpoint = right
-
-    def stop(self):
-        for wheel in self.wheels:
-            wheel.stop()

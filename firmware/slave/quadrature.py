@@ -14,7 +14,6 @@ except ImportError:  # CPython: const is the identity
 X4 = const(4)  # both edges of A and B: 1560 counts/rev on the 390-line encoder
 X2 = const(2)  # both edges of A: 780 counts/rev
 X1 = const(1)  # rising edge of A: 390 counts/rev
-MODES = (X4, X2, X1)
 
 # Channel state s = A<<1 | B; forward (A leads B) runs 0 -> 2 -> 3 -> 1 -> 0.
 # _STEP[prev<<2 | new] is the step plus one: 0 = -1, 1 = none, 2 = +1, 3 = impossible (a state was skipped).
@@ -26,7 +25,7 @@ class QuadratureDecoder:
     """Counts one encoder. `count` (signed, in counts of this mode) and `missed` only ever grow from the handlers."""
 
     def __init__(self, pin_a, pin_b, port, addr, bit_a, bit_b, mode=X1, hard=False):
-        if mode not in MODES:
+        if mode != X4 and mode != X2 and mode != X1:  # (no tuple to test against: it would sit in RAM)
             raise ValueError("decode mode must be 4, 2 or 1")
         self.mode = mode
         self.counts_per_rev = 390 * mode
@@ -35,14 +34,12 @@ class QuadratureDecoder:
         self.hint = 0  # +1/-1: direction of travel, set by the control tick when fast; 0: decide from the channels
         self._port = port
         self._addr = addr
-        self._bit_a = bit_a
-        self._bit_b = bit_b
         self._mask_a = 1 << bit_a
         self._mask_b = 1 << bit_b
         self._mask_ab = self._mask_a | self._mask_b
-        self._a = 0
-        self._state = 0
-        self.resync()
+        v = port[addr]  # the channel state from the pins
+        self._a = 1 if v & self._mask_a else 0
+        self._state = (self._a << 1) | (1 if v & self._mask_b else 0)
         both = pin_a.IRQ_RISING | pin_a.IRQ_FALLING
         if mode == X4:
             handler = self._edge_x4
@@ -51,16 +48,6 @@ class QuadratureDecoder:
             handler = self._edge_x2 if mode == X2 else self._edge_x1
             pin_b.irq(handler=None)  # a decoder built before, in x4, may have left one there
         pin_a.irq(handler=handler, trigger=pin_a.IRQ_RISING if mode == X1 else both, hard=hard)
-
-    def resync(self):
-        """Take the channel state from the pins (at start, and when the hint is released)."""
-        v = self._port[self._addr]
-        self._a = (v >> self._bit_a) & 1
-        self._state = (self._a << 1) | ((v >> self._bit_b) & 1)
-
-    def set_hint(self, hint):
-        """Called by the control tick, never by a handler."""
-        self.hint = hint
 
     # The handlers: with a hint, one step in its direction; without, the step from both channels in one read.
     # x4 and x2 keep their channel state current under the hint too, so that callbacks still queued when it is

@@ -2,13 +2,14 @@
 # loop: parking at a zero setpoint (docs/anti-windup.md) and coasting on a non-finite value.
 from rig import decoder
 from sim.hal import GpioPort, PwmBank, SimClock, SimPin, SimPWM
-from slave.control import PARK_DUTY, PARK_HOLD_US, VelocityLoop, Wheel
+from slave.control import VelocityLoop, Wheel
 from slave.motor import Motor
 from slave.pi import AWC_STATIC, PI
 from slave.speed import MovingAverage
 
 TICK_US = 10000
-HOLD_TICKS = PARK_HOLD_US // TICK_US
+PARK_DUTY = 150  # slave/control.py's _PARK_DUTY and _PARK_HOLD_US (const: no module attribute on the board)
+HOLD_TICKS = 150000 // TICK_US
 
 
 class CountingWheel:
@@ -18,9 +19,6 @@ class CountingWheel:
 
     def update(self, dt_us):
         self.dts.append(dt_us)
-
-    def stop(self):
-        self.setpoint = 0.0
 
 
 def rig(start_ticks=0):
@@ -78,12 +76,10 @@ def test_rate_outside_100_to_200_hz_is_refused():
         raise AssertionError("period %d accepted" % period)
 
 
-def test_setpoints_and_stop():
+def test_setpoints():
     clock, wheels, loop = rig()
     loop.set_setpoints(3.0, -2.0)
     assert wheels[0].setpoint == 3.0 and wheels[1].setpoint == -2.0
-    loop.stop()
-    assert wheels[0].setpoint == 0.0
 
 
 def wheel_rig(kp=51.9, ki=865.0):
