@@ -4,7 +4,13 @@
 # pin per motor gives forward/reverse/coast. A second direction pin (IN2 driven directly) also allows braking.
 # Dead-zone compensation maps |duty| 1..1023 onto comp..1023, so that the controller's saturation limit stays the
 # motor's real one (an additive offset would hide the last `comp` counts of saturation from the anti-windup).
-MAX_DUTY = 1023
+try:
+    from micropython import const
+except ImportError:  # CPython: const is the identity
+    def const(x):  # type: ignore[misc]
+        return x
+
+_MAX_DUTY = const(1023)
 
 
 class Motor:
@@ -23,14 +29,14 @@ class Motor:
     def set_duty(self, duty):
         """duty: signed, -1023..1023 (clipped); returns the signed PWM duty applied."""
         d = int(duty)
-        if d > MAX_DUTY:
-            d = MAX_DUTY
-        elif d < -MAX_DUTY:
-            d = -MAX_DUTY
+        if d > _MAX_DUTY:
+            d = _MAX_DUTY
+        elif d < -_MAX_DUTY:
+            d = -_MAX_DUTY
         mag = d if d >= 0 else -d
         comp = self.deadzone_comp
         if comp and mag:
-            mag = comp + (mag * (MAX_DUTY - comp)) // MAX_DUTY
+            mag = comp + (mag * (_MAX_DUTY - comp)) // _MAX_DUTY
         forward = (d >= 0) != self.invert
         self._dir.value(1 if forward else 0)
         if self._dir_b is not None:
@@ -50,5 +56,5 @@ class Motor:
             return
         self._dir.value(0)
         self._dir_b.value(0)
-        self._pwm.duty(MAX_DUTY)
+        self._pwm.duty(_MAX_DUTY)
         self.duty = 0

@@ -16,16 +16,20 @@ except ImportError:
 AWC_NONE = const(0)
 AWC_CLAMP = const(1)
 AWC_STATIC = const(2)
-AWC_NAMES = ("none", "clamp", "static")
 # |I| <= INTEGRAL_LIMIT * the duty limit: four times the duty limit, so that even without anti-windup
 # (awc none) the integrator cannot run away or lose its resolution in 30-bit floats
 INTEGRAL_LIMIT = 4.0
 
 
 def awc_from_name(name):
-    if name not in AWC_NAMES:
-        raise ValueError("anti-windup must be none, clamp or static")
-    return AWC_NAMES.index(name)
+    # (comparisons, not a tuple of names: a tuple constant would sit in RAM)
+    if name == "static":
+        return AWC_STATIC
+    if name == "clamp":
+        return AWC_CLAMP
+    if name == "none":
+        return AWC_NONE
+    raise ValueError("anti-windup must be none, clamp or static")
 
 
 class PI:
@@ -40,15 +44,13 @@ class PI:
         self.out_max = out_max
         self.i_max = INTEGRAL_LIMIT * (out_max if out_max > -out_min else -out_min)  # duty
         self.integral = 0.0  # duty
-        self.unsaturated = 0.0  # v, duty
-        self.output = 0.0  # u = sat(v), duty
+        self.output = 0.0  # u = sat(v), duty (v itself is not kept: kp * e + integral before the update)
         self.saturated = False
         self.fault = False  # a non-finite value was seen: output 0 until reset()
         self._error = 0.0
 
     def reset(self):
         self.integral = 0.0
-        self.unsaturated = 0.0
         self.output = 0.0
         self.saturated = False
         self.fault = False
@@ -99,7 +101,6 @@ class PI:
             return self._fault()
         self.integral = i
         self._error = e
-        self.unsaturated = v
         self.output = u
         self.saturated = u != v
         return u

@@ -2,20 +2,17 @@
 #
 # Both take the cumulative count and the measured tick length (ticks_diff, us) and return rad/s. They keep only
 # small numbers (deltas, residuals), so they stay exact on the ESP8266's 30-bit floats however far the wheel turns.
-import math
 from array import array
-
-TWO_PI = 2.0 * math.pi
 
 
 class MovingAverage:
     """Mean speed over the last `window` ticks: (counts now - counts n ticks ago) / (time over those ticks)."""
 
-    def __init__(self, counts_per_rev, window=5):
+    def __init__(self, counts_per_rev, window):
         if window < 1:
             raise ValueError("moving-average window must be >= 1")
         self.window = window
-        self._rad_per_count = TWO_PI / counts_per_rev
+        self._rad_per_count = 6.283185307179586 / counts_per_rev  # 2 pi
         self._deltas = array("i", [0] * window)  # counts per tick, ring buffer
         self._dts = array("i", [0] * window)  # us per tick, ring buffer
         self._i = 0
@@ -56,13 +53,13 @@ class TrackingLoop:
     (reference: control.md section 3). Stable only while dt * kp < 1, so bw < loop_hz / 2.
     """
 
-    def __init__(self, counts_per_rev, bandwidth=30.0):
+    def __init__(self, counts_per_rev, bandwidth):
         if bandwidth <= 0:
             raise ValueError("tracking-loop bandwidth must be > 0 rad/s")
         self.bandwidth = bandwidth
         self._kp = 2.0 * bandwidth
         self._ki = bandwidth * bandwidth
-        self._rad_per_count = TWO_PI / counts_per_rev
+        self._rad_per_count = 6.283185307179586 / counts_per_rev  # 2 pi
         self._resid = 0.0  # estimated position minus the last count, counts
         self._vel = 0.0  # counts/s
         self._last = None

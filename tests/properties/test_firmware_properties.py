@@ -71,11 +71,12 @@ def test_pi_output_never_leaves_its_limits(awc, kp, ki, kb, errors):
 def test_static_awc_keeps_the_integrator_bounded_under_sustained_saturation(kp, ki, kb, e):
     pi = PI(kp, ki, AWC_STATIC, kb, -1023.0, 1023.0)
     for _ in range(3000):
+        v = pi.kp * e + pi.integral  # the unsaturated output this update computes
         pi.update(e, 0.0, 0.01)
     # equilibrium: kb * (v - u) = ki * e, so v cannot exceed 1023 + ki * e / kb (plus nothing when unsaturated),
     # unless the integrator's own bound keeps it from cancelling a P term beyond that
     top = max(1023.0 + ki * e / kb, kp * e - pi.i_max)
-    assert pi.unsaturated <= top + 1e-6 * (1.0 + top)
+    assert v <= top + 1e-6 * (1.0 + top)
     assert abs(pi.integral) <= pi.i_max
 
 
@@ -85,9 +86,10 @@ def test_clamping_never_integrates_deeper_into_saturation(kp, ki, e):
     pi = PI(kp, ki, AWC_CLAMP, 0.0, -1023.0, 1023.0)
     last = None
     for _ in range(500):
+        v = pi.kp * e + pi.integral  # the unsaturated output this update computes
         pi.update(e, 0.0, 0.01)
-        if pi.unsaturated > 1023.0:
+        if v > 1023.0:
             if last is not None and last > 1023.0:
                 assert pi.integral == frozen
             frozen = pi.integral
-        last = pi.unsaturated
+        last = v

@@ -42,9 +42,10 @@ def test_within_its_bound_the_awc_takes_the_excess_back_monotonically(kp, ki, aw
     goal = ki * e / awc_gain
     gaps = []
     for _ in range(100):
+        v = pi.kp * e + pi.integral  # the unsaturated output this update computes
         pi.update(e, 0.0, dt)
-        if pi.saturated and pi.unsaturated > 0:
-            gaps.append(pi.unsaturated - 1023.0 - goal)
+        if pi.saturated and v > 0:
+            gaps.append(v - 1023.0 - goal)
     for a, b in zip(gaps, gaps[1:]):
         assert abs(b) <= abs(a) + 1e-6 * (1.0 + abs(a)) and a * b >= -1e-9 * (1.0 + a * a)
 
