@@ -58,44 +58,51 @@ def merged(overrides=None):
     return cfg
 
 
+def _refuse(key, rule):
+    raise ValueError(key + " must be " + rule)
+
+
 def check(cfg):
-    if cfg["decode"] not in (1, 2, 4):
-        raise ValueError("decode must be 1, 2 or 4")
-    if cfg["estimator"] not in ("pll", "ma"):
-        raise ValueError("estimator must be pll or ma")
-    if cfg["loop_hz"] != 100:  # 200 Hz would fit the stability analysis, not the ESP8266's CPU (docs/cpu.md)
-        raise ValueError("loop_hz must be 100")
-    if not 0 < cfg["pll_bandwidth"] * 2.0 / cfg["loop_hz"] < 1.0:
-        raise ValueError("pll_bandwidth must be below loop_hz / 2")
-    if not 1 <= cfg["ma_window"] <= 50:
-        raise ValueError("ma_window must be 1 to 50")
+    # Comparisons, not `in` a tuple (a tuple constant would sit in RAM); each refusal names the key and its rule.
+    decode = cfg["decode"]
+    if decode != 1 and decode != 2 and decode != 4:
+        _refuse("decode", "1, 2 or 4")
     est = cfg["estimator"]
+    if est != "pll" and est != "ma":
+        _refuse("estimator", "pll or ma")
     hz = cfg["loop_hz"]
+    if hz != 100:  # 200 Hz would fit the stability analysis, not the ESP8266's CPU (docs/cpu.md)
+        _refuse("loop_hz", "100")
+    if not 0 < cfg["pll_bandwidth"] * 2.0 / hz < 1.0:
+        _refuse("pll_bandwidth", "below loop_hz / 2")
+    if not 1 <= cfg["ma_window"] <= 50:
+        _refuse("ma_window", "1 to 50")
     if est == "ma" and (cfg["ma_window"] - 1) * MA_LAG_HZ > hz:
         raise ValueError("ma_window must be at most %d at %d Hz (a longer average destabilises the loop)"
                          % (1 + hz // MA_LAG_HZ, hz))
     if est == "pll" and cfg["pll_bandwidth"] < PLL_BW_MIN * hz:
         raise ValueError("pll_bandwidth must be %g to %g rad/s at %d Hz" % (PLL_BW_MIN * hz, 0.5 * hz, hz))
-    if cfg["awc"] not in ("none", "clamp", "static"):
-        raise ValueError("awc must be none, clamp or static")
+    awc = cfg["awc"]
+    if awc != "none" and awc != "clamp" and awc != "static":
+        _refuse("awc", "none, clamp or static")
     if not 0 < cfg["duty_limit"] <= 1023:
-        raise ValueError("duty_limit must be 1 to 1023")
+        _refuse("duty_limit", "1 to 1023")
     if not 0 <= cfg["deadzone_comp"] < 1023:
-        raise ValueError("deadzone_comp must be 0 to 1022")
+        _refuse("deadzone_comp", "0 to 1022")
     if not 1 <= cfg["pwm_freq"] <= 1000:
-        raise ValueError("pwm_freq must be 1 to 1000 Hz")
+        _refuse("pwm_freq", "1 to 1000 Hz")
     if not cfg["hint_off_rad_s"] < cfg["hint_on_rad_s"]:
-        raise ValueError("hint_off_rad_s must be below hint_on_rad_s")
-    for side in ("gains_l", "gains_r"):
-        check_gains(side, cfg[side], est, hz)
+        _refuse("hint_off_rad_s", "below hint_on_rad_s")
+    check_gains("gains_l", cfg["gains_l"], est, hz)
+    check_gains("gains_r", cfg["gains_r"], est, hz)
 
 
 def check_gains(name, g, estimator, loop_hz):
     """Raises ValueError, naming `name`.key, unless g ({"kp", "ki", "awc_gain"}) lies in the safe region for this
     estimator and loop rate (the bounds above). NaN and infinities fail every comparison, so they are refused too."""
-    for k in ("kp", "ki", "awc_gain"):
+    for k in DEFAULT_GAINS:  # kp, ki and awc_gain
         if k not in g or not g[k] >= 0:
-            raise ValueError(name + "." + k + " must be given and >= 0")
+            _refuse(name + "." + k, "given and >= 0")
     kp = g["kp"]
     if not kp <= KP_MAX:
         raise ValueError("%s.kp must be at most %g duty per rad/s" % (name, KP_MAX))
