@@ -11,10 +11,18 @@ import time
 import machine
 import micropython
 
-from slave.pins import (CPU_HZ, DIR_L, DIR_R, ENC_L_A, ENC_L_B, ENC_R_A, ENC_R_B, GPIO_IN, HARD_IRQ, MAINTENANCE,
-                        PWM_FREQ, PWM_L, PWM_R, UART_BAUD, UART_RXBUF)
+from micropython import const
 
-RETRY_MS = 1000  # after a failed start, with the motors off, the node is built again
+from slave.pins import DIR_L, DIR_R, ENC_L_A, ENC_L_B, ENC_R_A, ENC_R_B, HARD_IRQ, MAINTENANCE, PWM_L, PWM_R
+
+# _GPIO_IN: bits 0..15 the level of every pad (outputs and PWM too: mask what you read), 16..18 the boot straps. One
+# read gives both channels of both encoders. The address is a long int on the board; the values read are small.
+_GPIO_IN = const(0x60000318)
+_PWM_FREQ = const(1000)  # Hz at power-up (then the `pwm_freq` setting); one frequency for every channel, 1 kHz at most
+_UART_BAUD = const(115200)
+_UART_RXBUF = const(256)  # bytes of UART0 ring buffer: 22 ms of the line (the port's default of 16 holds 1.3 ms)
+_CPU_HZ = const(160000000)  # the port runs at 80 MHz until told (80 or 160 only)
+_RETRY_MS = const(1000)  # after a failed start, with the motors off, the node is built again
 
 
 def motors_off():
@@ -22,8 +30,8 @@ def motors_off():
     esp8266 port's `duty=` keyword, which machine_pwm.c accepts: a false positive, hence the ignores.)"""
     pin = machine.Pin
     return {
-        "pwm_l": machine.PWM(pin(PWM_L, pin.OUT, value=0), freq=PWM_FREQ, duty=0),  # type: ignore[call-arg]
-        "pwm_r": machine.PWM(pin(PWM_R, pin.OUT, value=0), freq=PWM_FREQ, duty=0),  # type: ignore[call-arg]
+        "pwm_l": machine.PWM(pin(PWM_L, pin.OUT, value=0), freq=_PWM_FREQ, duty=0),  # type: ignore[call-arg]
+        "pwm_r": machine.PWM(pin(PWM_R, pin.OUT, value=0), freq=_PWM_FREQ, duty=0),  # type: ignore[call-arg]
         "dir_l": pin(DIR_L, pin.OUT, value=0),
         "dir_r": pin(DIR_R, pin.OUT, value=0),
     }
@@ -38,8 +46,8 @@ def maintenance_requested():
 def take_uart():
     """UART0 from the REPL (dupterm slot 1) for the master link, and the CPU at 160 MHz."""
     os.dupterm(None, 1)
-    machine.freq(CPU_HZ)
-    return machine.UART(0, UART_BAUD, rxbuf=UART_RXBUF, timeout=0)  # timeout 0: readinto returns None at once
+    machine.freq(_CPU_HZ)
+    return machine.UART(0, _UART_BAUD, rxbuf=_UART_RXBUF, timeout=0)  # timeout 0: readinto returns None at once
 
 
 def hardware(outputs):
@@ -48,7 +56,7 @@ def hardware(outputs):
     hw = dict(outputs)
     hw["clock"] = time
     hw["port"] = machine.mem32
-    hw["addr"] = GPIO_IN  # a long int on the board (above 2**30): made once, here; reads return small ints
+    hw["addr"] = _GPIO_IN  # a long int on the board (above 2**30): made once, here; reads return small ints
     hw["enc_l"] = (pin(ENC_L_A, pin.IN), pin(ENC_L_B, pin.IN), ENC_L_A, ENC_L_B)
     hw["enc_r"] = (pin(ENC_R_A, pin.IN), pin(ENC_R_B, pin.IN), ENC_R_A, ENC_R_B)
     hw["hard"] = HARD_IRQ
@@ -70,7 +78,7 @@ def start(uart, outputs):
         pwm.freq(config.merged(overrides)["pwm_freq"])  # one frequency, shared by both channels
         return loop
 
-    return SlaveNode(uart, time, build, Store(os))
+    return SlaveNode(uart, time, build, Store(os, "slave.json"))
 
 
 def serve(node, passes=None):
@@ -92,7 +100,7 @@ def run():
     """The slave from power-up. Returns only when the jumper is fitted (main.py then ends at the REPL). Otherwise it
     neither returns nor raises, since either would stop the main loop with the PWM running and leave an interpreter
     behind: any failure (a node that cannot be built, a stray KeyboardInterrupt) stops the motors and builds the node
-    again after RETRY_MS. Only SystemExit passes, which nothing in the firmware raises."""
+    again after _RETRY_MS. Only SystemExit passes, which nothing in the firmware raises."""
     outputs = motors_off()  # first: no branch before it, so not even a pending Ctrl-C comes sooner
     uart = None
     while True:
@@ -105,4 +113,4 @@ def run():
             serve(start(uart, outputs))
         except (Exception, KeyboardInterrupt):
             halt(outputs)
-            time.sleep_ms(RETRY_MS)
+            time.sleep_ms(_RETRY_MS)

@@ -28,7 +28,7 @@ def gains_from_e4(e4):
 
 
 class Store:
-    def __init__(self, fs, path="slave.json"):
+    def __init__(self, fs, path):
         self._fs = fs  # the os module (board and host), or anything with rename and remove
         self.path = path
 
@@ -49,7 +49,7 @@ class Store:
             body = doc["body"]
             if doc["version"] != VERSION or doc["check"] != crc16(canonical(body).encode()):
                 return None, False
-            for side in ("l", "r"):
+            for side in "lr":
                 e4 = body["gains_e4"][side]
                 if len(e4) != 3 or not all(isinstance(v, int) and 0 <= v < (1 << 30) for v in e4):
                     return None, False
