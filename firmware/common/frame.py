@@ -76,7 +76,7 @@ def crc16(data, start=0, end=None, crc=0xFFFF):
     return lo | hi << 8
 
 
-def encode(msg_id, seq, payload, n, schema, out, flags=0):
+def encode(msg_id, seq, payload, n, schema, out, flags):
     """Frame payload[0:n] into out (a bytearray of MAX_WIRE or more): 0x00 | COBS(body) | 0x00. Returns the length.
     payload None: it is already in place at out[PAYLOAD_AT:] (what Encoder does: struct.pack_into there, no copy).
     Allocation-free, and Python work per zero byte of the body rather than per byte (find() runs in C): the body is
@@ -161,7 +161,10 @@ class Parser:
             else:
                 if m and not self._skip:
                     self._n = m
-                    self._end()
+                    try:
+                        self._frame()
+                    except Exception:  # a parser bug must never stop the caller: count it as a bad frame
+                        self.cobs_err += 1
                 m = 0
                 self._skip = False
         self._n = m
@@ -190,16 +193,13 @@ class Parser:
             if j < 0:
                 return
             if self._n and not self._skip:
-                self._end()
+                try:
+                    self._frame()
+                except Exception:  # as in pump()
+                    self.cobs_err += 1
             self._n = 0
             self._skip = False
             i = j + 1
-
-    def _end(self):
-        try:
-            self._frame()
-        except Exception:  # a parser bug must never stop the caller: count it as a bad frame
-            self.cobs_err += 1
 
     def _frame(self):
         acc = self._acc
