@@ -14,16 +14,17 @@ from slave.speed import make_estimator
 def build(hw, overrides=None):
     cfg = config_mod.merged(overrides)
     # Motors first: both are off before an encoder or timer exists.
-    motor_l = Motor(hw["pwm_l"], hw["dir_l"], deadzone_comp=cfg["deadzone_comp"])
-    motor_r = Motor(hw["pwm_r"], hw["dir_r"], deadzone_comp=cfg["deadzone_comp"])
+    motor_l = Motor(hw["pwm_l"], hw["dir_l"], None, cfg["deadzone_comp"], False)
+    motor_r = Motor(hw["pwm_r"], hw["dir_r"], None, cfg["deadzone_comp"], False)
+    limit = float(cfg["duty_limit"])  # both wheels' PIs share their limits and mode
+    awc = awc_from_name(cfg["awc"])
     wheels = []
     for side, motor in (("l", motor_l), ("r", motor_r)):
         pin_a, pin_b, bit_a, bit_b = hw["enc_" + side]
         decoder = QuadratureDecoder(pin_a, pin_b, hw["port"], hw["addr"], bit_a, bit_b, cfg["decode"], hw["hard"])
         estimator = make_estimator(cfg["estimator"], decoder.counts_per_rev, cfg["ma_window"], cfg["pll_bandwidth"])
         g = cfg["gains_" + side]
-        limit = float(cfg["duty_limit"])
-        pi = PI(g["kp"], g["ki"], awc_from_name(cfg["awc"]), g["awc_gain"], -limit, limit)
+        pi = PI(g["kp"], g["ki"], awc, g["awc_gain"], -limit, limit)
         wheels.append(Wheel(decoder, estimator, pi, motor, cfg["sign_" + side], cfg["hint_on_rad_s"],
                             cfg["hint_off_rad_s"], cfg["direction_hint"]))
     loop = VelocityLoop(hw["clock"], wheels, 1000000 // cfg["loop_hz"])

@@ -18,7 +18,7 @@ class Wheel:
     positive duty gives positive counts (the motor's own direction is Motor(invert=)); a wrong sign is positive
     feedback."""
 
-    def __init__(self, decoder, estimator, pi, motor, sign=1, hint_on=6.0, hint_off=4.0, use_hint=True):
+    def __init__(self, decoder, estimator, pi, motor, sign, hint_on, hint_off, use_hint):
         self.decoder = decoder
         self.estimator = estimator
         self.pi = pi

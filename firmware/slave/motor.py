@@ -1,7 +1,8 @@
 # H-bridge motor driver: signed duty to enable-PWM duty 0..1023 plus direction pin(s); off from construction.
 #
 # L298N wiring per docs/pins.md: EN carries the PWM, IN1 the direction and IN2 = NOT IN1 through an inverter, so one
-# pin per motor gives forward/reverse/coast. A second direction pin (IN2 driven directly) also allows braking.
+# pin per motor gives forward/reverse/coast (a second direction pin may drive IN2 directly instead; the firmware
+# never brakes, so the driver has no brake).
 # Dead-zone compensation maps |duty| 1..1023 onto comp..1023, so that the controller's saturation limit stays the
 # motor's real one (an additive offset would hide the last `comp` counts of saturation from the anti-windup).
 try:
@@ -14,7 +15,8 @@ _MAX_DUTY = const(1023)
 
 
 class Motor:
-    def __init__(self, pwm, dir_pin, dir_pin_b=None, deadzone_comp=0, invert=False):
+    def __init__(self, pwm, dir_pin, dir_pin_b, deadzone_comp, invert):
+        """dir_pin_b: IN2's pin, or None (the inverter drives it); deadzone_comp: duty, 0 = off."""
         self._pwm = pwm
         self._dir = dir_pin
         self._dir_b = dir_pin_b
@@ -47,14 +49,4 @@ class Motor:
 
     def coast(self):
         self._pwm.duty(0)
-        self.duty = 0
-
-    def brake(self):
-        """Short the motor (IN1 = IN2, EN high) when both direction pins are wired; coast otherwise."""
-        if self._dir_b is None:
-            self.coast()
-            return
-        self._dir.value(0)
-        self._dir_b.value(0)
-        self._pwm.duty(_MAX_DUTY)
         self.duty = 0

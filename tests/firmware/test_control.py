@@ -85,8 +85,8 @@ def test_setpoints():
 def wheel_rig(kp=51.9, ki=865.0):
     dec, drv = decoder(1)
     port = GpioPort()
-    motor = Motor(SimPWM(PwmBank(), SimPin(port, 13, SimPin.OUT, 0)), SimPin(port, 0, SimPin.OUT, 0))
-    w = Wheel(dec, MovingAverage(dec.counts_per_rev, 2), PI(kp, ki, AWC_STATIC, 30.0), motor, use_hint=False)
+    motor = Motor(SimPWM(PwmBank(), SimPin(port, 13, SimPin.OUT, 0)), SimPin(port, 0, SimPin.OUT, 0), None, 0, False)
+    w = Wheel(dec, MovingAverage(dec.counts_per_rev, 2), PI(kp, ki, AWC_STATIC, 30.0), motor, 1, 6.0, 4.0, False)
     return w, drv, motor
 
 

@@ -1,4 +1,4 @@
-# Motor driver: off from construction, direction pins, clipping, dead-zone compensation, coast and brake.
+# Motor driver: off from construction, direction pins, clipping, dead-zone compensation, coast.
 from sim.hal import GpioPort, HBridge, PwmBank, SimPin, SimPWM
 from slave.motor import Motor
 
@@ -8,7 +8,7 @@ def rig(**kw):
     pwm = SimPWM(PwmBank(), SimPin(port, 13, SimPin.OUT, 0), freq=1000, duty=500)
     in1 = SimPin(port, 0, SimPin.OUT, 1)
     in2 = SimPin(port, 9, SimPin.OUT, 1) if kw.pop("two_pins", False) else None
-    m = Motor(pwm, in1, in2, **kw)
+    m = Motor(pwm, in1, in2, kw.get("deadzone_comp", 0), kw.get("invert", False))
     return m, pwm, in1, in2, HBridge(pwm, in1)
 
 
@@ -46,18 +46,11 @@ def test_deadzone_compensation_keeps_full_scale():
     assert m.set_duty(512) == 80 + (512 * 943) // 1023
 
 
-def test_coast_and_brake():
+def test_coast_and_the_second_direction_pin():
     m, pwm, in1, in2, _ = rig(two_pins=True)
     m.set_duty(300)
-    assert in1.value() == 1 and in2.value() == 0
-    m.brake()
-    assert in1.value() == 0 and in2.value() == 0 and pwm.duty() == 1023 and m.duty == 0
+    assert in1.value() == 1 and in2.value() == 0 and pwm.duty() == 300
+    m.set_duty(-300)
+    assert in1.value() == 0 and in2.value() == 1
     m.coast()
-    assert pwm.duty() == 0
-
-
-def test_brake_without_second_pin_coasts():
-    m, pwm, _, _, _ = rig()
-    m.set_duty(300)
-    m.brake()
-    assert pwm.duty() == 0
+    assert pwm.duty() == 0 and m.duty == 0
