@@ -18,7 +18,8 @@ DEFAULT_GAINS = {"kp": 51.9, "ki": 865.0, "awc_gain": 30.0}
 # at least halves every cycle). Identified motors outside that range: re-derive (docs/anti-windup.md says how).
 AWC_DT_MAX = 1.0  # awc_gain * dt: beyond 1 the back-calculation overshoots the limit (the excess flips sign every
 #                   tick), beyond 2 it diverges; at or below 1 the excess decays monotonically
-MA_LAG_HZ = 100  # (ma_window - 1) * MA_LAG_HZ <= loop_hz: averages of at most 2 ticks at 100 Hz, 3 at 200 Hz
+# The moving average: (ma_window - 1) * 100 <= loop_hz (100 Hz of loop rate per tick of averaging, written inline in
+# check()): averages of at most 2 ticks at 100 Hz, 3 at 200 Hz
 PLL_BW_MIN = 0.45  # pll_bandwidth >= PLL_BW_MIN * loop_hz (and below loop_hz / 2, the tracking loop's own limit)
 KP_MAX = 55.0  # duty per rad/s, either estimator
 # ki <= min(KI_MAX, KI_AT_KP0 + KI_PER_KP * kp) in duty per rad, per estimator: (KI_MAX, KI_AT_KP0, KI_PER_KP)
@@ -77,9 +78,9 @@ def check(cfg):
         _refuse("pll_bandwidth", "below loop_hz / 2")
     if not 1 <= cfg["ma_window"] <= 50:
         _refuse("ma_window", "1 to 50")
-    if est == "ma" and (cfg["ma_window"] - 1) * MA_LAG_HZ > hz:
+    if est == "ma" and (cfg["ma_window"] - 1) * 100 > hz:
         raise ValueError("ma_window must be at most %d at %d Hz (a longer average destabilises the loop)"
-                         % (1 + hz // MA_LAG_HZ, hz))
+                         % (1 + hz // 100, hz))
     if est == "pll" and cfg["pll_bandwidth"] < PLL_BW_MIN * hz:
         raise ValueError("pll_bandwidth must be %g to %g rad/s at %d Hz" % (PLL_BW_MIN * hz, 0.5 * hz, hz))
     awc = cfg["awc"]

@@ -56,18 +56,18 @@ class PI:
         self.fault = False
         self._error = 0.0
 
-    def _bound(self, i):
-        m = self.i_max
-        return m if i > m else (-m if i < -m else i)
-
     def enable(self, output, error):
         """Bumpless start: seed the integrator so that the first output equals the duty already applied."""
-        self.integral = self._bound(output - self.kp * error)
+        i = output - self.kp * error
+        m = self.i_max  # within its bound, as in update()
+        self.integral = m if i > m else (-m if i < -m else i)
         self._error = error
 
     def set_gains(self, kp, ki, awc_gain):
         """Change gains at run time without a step in the output (the P change is absorbed by the integrator)."""
-        self.integral = self._bound(self.integral + (self.kp - kp) * self._error)
+        i = self.integral + (self.kp - kp) * self._error
+        m = self.i_max
+        self.integral = m if i > m else (-m if i < -m else i)
         self.kp = kp
         self.ki = ki
         self.awc_gain = awc_gain

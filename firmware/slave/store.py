@@ -6,8 +6,14 @@ import json
 
 from common.frame import crc16
 
-VERSION = 1
-SCALE = 10000  # gains on the wire and on disk: value * 10^4 as an integer
+try:
+    from micropython import const
+except ImportError:  # CPython: const is the identity
+    def const(x):  # type: ignore[misc]
+        return x
+
+_VERSION = const(1)
+_SCALE = const(10000)  # gains on the wire and on disk: value * 10^4 as an integer
 
 
 def canonical(obj):
@@ -20,11 +26,11 @@ def canonical(obj):
 
 
 def gains_to_e4(g):
-    return [int(round(g["kp"] * SCALE)), int(round(g["ki"] * SCALE)), int(round(g["awc_gain"] * SCALE))]
+    return [int(round(g["kp"] * _SCALE)), int(round(g["ki"] * _SCALE)), int(round(g["awc_gain"] * _SCALE))]
 
 
 def gains_from_e4(e4):
-    return {"kp": e4[0] / SCALE, "ki": e4[1] / SCALE, "awc_gain": e4[2] / SCALE}
+    return {"kp": e4[0] / _SCALE, "ki": e4[1] / _SCALE, "awc_gain": e4[2] / _SCALE}
 
 
 class Store:
@@ -47,7 +53,7 @@ class Store:
             with open(path) as f:
                 doc = json.loads(f.read())
             body = doc["body"]
-            if doc["version"] != VERSION or doc["check"] != crc16(canonical(body).encode()):
+            if doc["version"] != _VERSION or doc["check"] != crc16(canonical(body).encode()):
                 return None, False
             for side in "lr":
                 e4 = body["gains_e4"][side]
@@ -61,7 +67,7 @@ class Store:
 
     def save(self, config, gains_e4):
         body = {"config": config, "gains_e4": gains_e4}
-        text = canonical({"version": VERSION, "check": crc16(canonical(body).encode()), "body": body})
+        text = canonical({"version": _VERSION, "check": crc16(canonical(body).encode()), "body": body})
         tmp = self.path + ".tmp"
         with open(tmp, "w") as f:
             f.write(text)
