@@ -117,9 +117,8 @@ class Encoder:
     def __init__(self):
         self.seq = 0
         self._out = bytearray(frame.MAX_WIRE)
-        self._view = memoryview(self._out)
         # the payload is packed straight into its place in the frame, so encoding copies nothing
-        self.payload = self._view[frame.PAYLOAD_AT:frame.PAYLOAD_AT + frame.MAX_PAYLOAD]
+        self.payload = memoryview(self._out)[frame.PAYLOAD_AT:frame.PAYLOAD_AT + frame.MAX_PAYLOAD]
         self._views = {}  # wire length -> a view of the buffer: made once per length, as slicing allocates
 
     def finish(self, msg_id, flags=0):
@@ -127,7 +126,7 @@ class Encoder:
         self.seq = (self.seq + 1) & 0xFF
         v = self._views.get(w)
         if v is None:  # a message's wire length is fixed (size + 9), so this happens once per message type
-            v = self._views[w] = self._view[:w]
+            v = self._views[w] = memoryview(self._out)[:w]
         return v
 
     def encode(self, msg_id, values, flags=0):
