@@ -63,13 +63,14 @@ _CRC_HI = (  # high bytes
 )
 
 
-def crc16(data, start=0, end=None, crc=0xFFFF):
-    """CRC-16/MCRF4XX (poly 0x1021 reflected, init 0xFFFF, no final XOR) of data[start:end]."""
+def crc16(data):
+    """CRC-16/MCRF4XX (poly 0x1021 reflected, init 0xFFFF, no final XOR) of data (the settings file, the host's
+    layout texts; frames run the same loop inline)."""
     lo_t = _CRC_LO
     hi_t = _CRC_HI
-    lo = crc & 0xFF
-    hi = crc >> 8
-    for i in range(start, len(data) if end is None else end):
+    lo = 0xFF
+    hi = 0xFF
+    for i in range(len(data)):
         j = lo ^ data[i]
         lo = hi ^ lo_t[j]
         hi = hi_t[j]

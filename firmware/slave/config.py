@@ -45,7 +45,7 @@ DEFAULTS = {
 }
 
 
-def merged(overrides=None):
+def merged(overrides):
     """Defaults updated with `overrides` (a dict), checked; raises ValueError naming the bad key."""
     cfg = {}
     for key in DEFAULTS:

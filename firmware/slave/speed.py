@@ -86,11 +86,3 @@ class TrackingLoop:
         self._resid = pos - delta
         self.speed = self._vel * self._rad_per_count
         return self.speed
-
-
-def make_estimator(name, counts_per_rev, window, bandwidth):
-    if name == "ma":
-        return MovingAverage(counts_per_rev, window)
-    if name == "pll":
-        return TrackingLoop(counts_per_rev, bandwidth)
-    raise ValueError("estimator must be 'ma' or 'pll'")

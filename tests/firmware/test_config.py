@@ -15,7 +15,7 @@ def refused(overrides, words=""):
 
 
 def test_defaults_are_valid():
-    cfg = config.merged()
+    cfg = config.merged({})
     assert cfg["decode"] == 1 and cfg["loop_hz"] == 100
 
 

@@ -24,7 +24,7 @@ def test_the_crc_tables_are_the_reflected_polynomial():
 
 
 def test_crc16_bit_by_bit():
-    # the table-driven CRC against the definition, over every start value's low and high byte paths
+    # the table-driven CRC against the definition, on every byte value and on slices of many lengths
     def slow(data, crc=0xFFFF):
         for b in data:
             crc ^= b
@@ -34,8 +34,8 @@ def test_crc16_bit_by_bit():
 
     data = bytes(range(256)) + b"\x00\xff" * 8
     assert frame.crc16(data) == slow(data)
-    for crc in (0, 1, 0x00FF, 0xFF00, 0x1234, 0xFFFF):
-        assert frame.crc16(data, 3, 40, crc) == slow(data[3:40], crc), crc
+    for n in range(40):
+        assert frame.crc16(data[n:2 * n + 3]) == slow(data[n:2 * n + 3]), n
 
 
 def test_exact_bytes_of_a_set_speed_frame():
@@ -43,8 +43,7 @@ def test_exact_bytes_of_a_set_speed_frame():
     wire = bytes(e.encode(M.SET_SPEED, (4500, -4500, 300)))
     assert wire[0] == 0 and wire[-1] == 0 and 0 not in wire[1:-1]
     body = bytes([0x10, 0x10, 0x00, 0x06]) + bytes([0x94, 0x11, 0x6C, 0xEE, 0x2C, 0x01])
-    crc = frame.crc16(body)
-    crc = frame.crc16(bytes([M.SCHEMAS[M.SET_SPEED]]), crc=crc)
+    crc = frame.crc16(body + bytes([M.SCHEMAS[M.SET_SPEED]]))  # the schema byte: CRC'd last, not sent
     body += bytes([crc & 0xFF, crc >> 8])
     # COBS by hand: the body's one zero (seq) splits it into blocks of 2 and 9 bytes
     assert wire == b"\x00\x03\x10\x10" + bytes([len(body) - 3 + 1]) + body[3:] + b"\x00"

@@ -1,7 +1,7 @@
 # Speed estimators: exact on constant speed, converging, robust to variable tick lengths.
 import math
 
-from slave.speed import MovingAverage, TrackingLoop, make_estimator
+from slave.speed import MovingAverage, TrackingLoop
 
 CPR = 390
 
@@ -57,12 +57,10 @@ def test_tracking_loop_reads_zero_when_stopped():
     assert speed == 0.0
 
 
-def test_estimators_by_name():
-    assert isinstance(make_estimator("ma", CPR, 3, 30.0), MovingAverage)
-    assert isinstance(make_estimator("pll", CPR, 3, 30.0), TrackingLoop)
-    for bad in (("kalman", 3, 30.0), ("ma", 0, 30.0), ("pll", 3, -1.0)):
+def test_estimators_refuse_bad_settings():
+    for make in (lambda: MovingAverage(CPR, 0), lambda: TrackingLoop(CPR, -1.0), lambda: TrackingLoop(CPR, 0.0)):
         try:
-            make_estimator(bad[0], CPR, bad[1], bad[2])
+            make()
         except ValueError:
             continue
-        raise AssertionError("accepted %r" % (bad,))
+        raise AssertionError("accepted")
