@@ -22,10 +22,9 @@ def build(hw, overrides=None):
     for side, motor in (("l", motor_l), ("r", motor_r)):
         pin_a, pin_b, bit_a, bit_b = hw["enc_" + side]
         decoder = QuadratureDecoder(pin_a, pin_b, hw["port"], hw["addr"], bit_a, bit_b, cfg["decode"], hw["hard"])
-        if cfg["estimator"] == "pll":  # (merged() has refused every name but ma and pll)
-            estimator = TrackingLoop(decoder.counts_per_rev, cfg["pll_bandwidth"])
-        else:
-            estimator = MovingAverage(decoder.counts_per_rev, cfg["ma_window"])
+        cpr = decoder.counts_per_rev  # merged() has refused every estimator name but ma and pll
+        estimator = (TrackingLoop(cpr, cfg["pll_bandwidth"]) if cfg["estimator"] == "pll"
+                     else MovingAverage(cpr, cfg["ma_window"]))
         g = cfg["gains_" + side]
         pi = PI(g["kp"], g["ki"], awc, g["awc_gain"], -limit, limit)
         wheels.append(Wheel(decoder, estimator, pi, motor, cfg["sign_" + side], cfg["hint_on_rad_s"],
