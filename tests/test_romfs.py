@@ -76,7 +76,7 @@ def test_the_unix_port_starts_the_whole_slave_from_the_image(image, tmp_path):
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="measured 22,648 bytes at board scale (docs/memory.md), over the 18,432-byte budget: "
+                   reason="measured 19,819 bytes at board scale (docs/memory.md), over the 18,432-byte budget: "
                    "remove this mark when the firmware meets it")
 def test_the_whole_slave_from_the_image_uses_at_most_18_kb_at_board_scale():
     fig = romfs.heap_use("romfs", what="node")
