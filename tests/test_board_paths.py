@@ -33,7 +33,7 @@ COMMANDS = {M.SET_MODE, M.ESTOP, M.SET_GAINS, M.GET_GAINS, M.SET_CONFIG, M.GET_C
 # fields to Encoder.encode as a tuple (and a star-args call) where HEARTBEAT and TELEMETRY are packed in place;
 # the watchdog's entry into FAILSAFE runs _motors_off(), which makes a new list for the setpoints. The test fails
 # once one of them no longer allocates, so that it comes off this list.
-KNOWN = ("LINK_STATS", "ERROR", "enter FAILSAFE")
+KNOWN = ("LINK_STATS", "ERROR")
 
 
 def known(mode, after, tx):

@@ -6,43 +6,48 @@
 # wheels to zero and is never resumed: only a new command moves them again (docs/protocol.md).
 import struct
 
+try:
+    from micropython import const
+except ImportError:  # CPython: const is the identity
+    def const(x):  # type: ignore[misc]
+        return x
+
 from common import frame
 from common import messages as M
 from slave import config as config_mod
+from slave.pi import awc_from_name
 from slave.store import gains_from_e4, gains_to_e4
 
-CMD_TIMEOUT_MS = 300
-LINK_TIMEOUT_MS = 500
+_CMD_TIMEOUT_MS = const(300)
+_LINK_TIMEOUT_MS = const(500)
 # Everything periodic is counted in control ticks (100 Hz by default), so that the link's work is phased against
 # the tick instead of landing on it: every frame the slave sends on its own goes out in the tick's pass (TELEMETRY
 # on even ticks, HEARTBEAT, LINK_STATS or ERROR on odd ones); what is received is handled in the passes between
 # ticks, and only while the next tick is more than LINK_GUARD_US away (docs/cpu.md has the board's costs).
-TELEMETRY_TICKS = 2  # 50 Hz at 100 Hz
-HEARTBEAT_TICKS = 20  # 5 Hz: TELEMETRY (mode, status) at 50 Hz already says the slave is alive
-STATS_TICKS = 100  # 1 Hz
-ERROR_TICKS = 50  # ERROR frames at most 2 Hz
+_TELEMETRY_TICKS = const(2)  # 50 Hz at 100 Hz
+_HEARTBEAT_TICKS = const(20)  # 5 Hz: TELEMETRY (mode, status) at 50 Hz already says the slave is alive
+_STATS_TICKS = const(100)  # 1 Hz
+_ERROR_TICKS = const(50)  # ERROR frames at most 2 Hz
 LINK_GUARD_US = 2500  # no link work when the next tick is closer: a longer link pass makes the tick late by the rest
-RX_BYTES_PER_PASS = 16  # bytes read per pass (one SET_SPEED or HEARTBEAT frame)
+_RX_BYTES_PER_PASS = const(16)  # bytes read per pass (one SET_SPEED or HEARTBEAT frame)
 # ERROR codes
-ERR_STORE = 1  # a setting applied but could not be saved
-ERR_DEFAULTS = 2  # the settings file was missing or bad: running on defaults
-ERR_FAILSAFE = 3  # link lost: motors off
-ERR_MISSED_EDGES = 4  # the decoders counted impossible transitions (detail: how many more since the last report)
-ERR_CRASH = 5  # the main loop caught an exception: motors off
-ERR_NONFINITE = 6  # a wheel's PI went non-finite (detail: 1 left, 2 right): that wheel coasts, FAILSAFE
+_ERR_STORE = const(1)  # a setting applied but could not be saved
+_ERR_DEFAULTS = const(2)  # the settings file was missing or bad: running on defaults
+_ERR_FAILSAFE = const(3)  # link lost: motors off
+_ERR_MISSED_EDGES = const(4)  # the decoders counted impossible transitions (detail: how many more since the last report)
+_ERR_CRASH = const(5)  # the main loop caught an exception: motors off
+_ERR_NONFINITE = const(6)  # a wheel's PI went non-finite (detail: 1 left, 2 right): that wheel coasts, FAILSAFE
 DECEL_RAD_S2 = 200.0  # the stale-command ramp to zero
-SPEED_LIMIT_CRAD_S = 10000  # |SET_SPEED| above 100 rad/s is refused as a bad argument
+_SPEED_LIMIT_CRAD_S = const(10000)  # |SET_SPEED| above 100 rad/s is refused as a bad argument
 # The rated top speed: the fastest both wheels can turn with the CPU budget held at the pessimistic end of the
 # calibration (0 overruns, jitter < 20 %, no count lost, >= 15 % CPU left: docs/cpu.md). Commands beyond it are
 # clamped to it, not refused: a position loop that asks for more gets the most the slave can count.
 RATED_TOP_SPEED_CRAD_S = 4000
-_ESTIMATORS = ("ma", "pll")
 _TELEMETRY_FMT = M.FORMATS[M.TELEMETRY]
 _HEARTBEAT_FMT = M.FORMATS[M.HEARTBEAT]
 _ACK_FMT = M.FORMATS[M.ACK]
 _ERROR_FMT = M.FORMATS[M.ERROR]
 _LINK_STATS_FMT = M.FORMATS[M.LINK_STATS]
-_AWCS = ("none", "clamp", "static")
 
 
 class SlaveNode:
@@ -67,6 +72,9 @@ class SlaveNode:
         self.mode = M.DISARMED
         self._one = bytearray(1)
         self._readinto = uart.readinto
+        # the board's UART counts no overruns (0xFFFF on the wire: not measured); asked once, as a failed attribute
+        # lookup allocates its exception
+        self._counts_overruns = hasattr(uart, "overruns")
         self.parser = frame.Parser(self._on_frame, M.SCHEMAS, M.SIZES)
         self.tx = M.Encoder()  # replies, telemetry and heartbeats share one sequence space
         now = clock.ticks_ms()
@@ -86,9 +94,9 @@ class SlaveNode:
         self.crashes = 0
         self.seq_gap = 0
         self.duplicates = 0
-        self.last_err = ERR_DEFAULTS if self.flags & M.FLAG_CONFIG_DEFAULTS else 0  # HEARTBEAT says it from boot
+        self.last_err = _ERR_DEFAULTS if self.flags & M.FLAG_CONFIG_DEFAULTS else 0  # HEARTBEAT says it from boot
         self.errors = 0
-        self._err_pending = ERR_DEFAULTS if self.flags & M.FLAG_CONFIG_DEFAULTS else 0
+        self._err_pending = _ERR_DEFAULTS if self.flags & M.FLAG_CONFIG_DEFAULTS else 0
         self._err_detail = 0
         self._err_wait = 0  # ticks until another ERROR frame may go
         self._missed_seen = 0
@@ -125,7 +133,7 @@ class SlaveNode:
         try:
             self.store.save(cfg, self.gains_e4)
         except OSError:
-            self._error(ERR_STORE, 0)  # the setting applies now but did not persist
+            self._error(_ERR_STORE, 0)  # the setting applies now but did not persist
             return
         self.flags &= ~M.FLAG_CONFIG_DEFAULTS  # a valid file exists now
 
@@ -232,7 +240,7 @@ class SlaveNode:
         if msg_id == M.SET_SPEED:
             if self.mode != M.ARMED:
                 return M.BAD_STATE
-            if not (-SPEED_LIMIT_CRAD_S <= left <= SPEED_LIMIT_CRAD_S and -SPEED_LIMIT_CRAD_S <= right <= SPEED_LIMIT_CRAD_S):
+            if not (-_SPEED_LIMIT_CRAD_S <= left <= _SPEED_LIMIT_CRAD_S and -_SPEED_LIMIT_CRAD_S <= right <= _SPEED_LIMIT_CRAD_S):
                 return M.BAD_ARG
             top = RATED_TOP_SPEED_CRAD_S
             sp = self._sp
@@ -245,7 +253,7 @@ class SlaveNode:
                 return M.BAD_ARG
             self._duty_l = left
             self._duty_r = right
-        self._cmd_deadline = self.clock.ticks_add(now, ttl if ttl < CMD_TIMEOUT_MS else CMD_TIMEOUT_MS)
+        self._cmd_deadline = self.clock.ticks_add(now, ttl if ttl < _CMD_TIMEOUT_MS else _CMD_TIMEOUT_MS)
         self._cmd_live = True
         return M.OK
 
@@ -284,7 +292,7 @@ class SlaveNode:
 
     def _config_values(self):
         c = config_mod.merged(self.overrides)
-        return (c["decode"], _ESTIMATORS.index(c["estimator"]), c["ma_window"], c["loop_hz"], _AWCS.index(c["awc"]),
+        return (c["decode"], 1 if c["estimator"] == "pll" else 0, c["ma_window"], c["loop_hz"], awc_from_name(c["awc"]),
                 int(round(c["pll_bandwidth"] * 10)), c["duty_limit"], c["deadzone_comp"])
 
     def _set_config(self, v):
@@ -294,8 +302,9 @@ class SlaveNode:
         if est > 1 or awc > 2:
             return M.BAD_ARG
         cfg = dict(self.overrides)
-        cfg.update({"decode": decode, "estimator": _ESTIMATORS[est], "ma_window": window, "loop_hz": hz,
-                    "awc": _AWCS[awc], "pll_bandwidth": bw / 10.0, "duty_limit": limit, "deadzone_comp": dz})
+        cfg.update({"decode": decode, "estimator": "pll" if est else "ma", "ma_window": window, "loop_hz": hz,
+                    "awc": "static" if awc == 2 else ("clamp" if awc else "none"), "pll_bandwidth": bw / 10.0,
+                    "duty_limit": limit, "deadzone_comp": dz})
         try:
             config_mod.merged(cfg)
         except ValueError:
@@ -321,7 +330,7 @@ class SlaveNode:
                 wheel.enabled = False
                 wheel.motor.coast()
             self.mode = M.FAILSAFE
-            self.last_err = ERR_CRASH
+            self.last_err = _ERR_CRASH
             return True
 
     def _poll(self):
@@ -332,7 +341,7 @@ class SlaveNode:
             self._tick_pass()
             return True
         if wait >= LINK_GUARD_US:  # received frames, only while they cannot delay the next tick
-            self.parser.pump(self._readinto, self._one, RX_BYTES_PER_PASS)
+            self.parser.pump(self._readinto, self._one, _RX_BYTES_PER_PASS)
         return False
 
     def _tick_pass(self):
@@ -346,18 +355,18 @@ class SlaveNode:
         w = loop.wheels
         if (w[0].pi.fault or w[1].pi.fault) and self.mode != M.FAILSAFE:
             self._enter(M.FAILSAFE)
-            self._error(ERR_NONFINITE, 1 if w[0].pi.fault else 2)
+            self._error(_ERR_NONFINITE, 1 if w[0].pi.fault else 2)
         k = loop.ticks
         if self._err_wait > 0:
             self._err_wait -= 1
-        if not k % TELEMETRY_TICKS:
+        if not k % _TELEMETRY_TICKS:
             self._telemetry(now)
-        elif k % HEARTBEAT_TICKS == 1:
+        elif k % _HEARTBEAT_TICKS == 1:
             self._heartbeat()
-        elif k % STATS_TICKS == 3:
+        elif k % _STATS_TICKS == 3:
             self._link_stats()
         elif self._err_pending and self._err_wait <= 0:
-            self._err_wait = ERROR_TICKS
+            self._err_wait = _ERROR_TICKS
             tx = self.tx
             struct.pack_into(_ERROR_FMT, tx.payload, 0, self._err_pending, self._err_detail & 0xFFFF,
                              self.errors & 0xFFFF)
@@ -374,22 +383,22 @@ class SlaveNode:
     def _link_stats(self):
         missed = self.loop.wheels[0].decoder.missed + self.loop.wheels[1].decoder.missed
         if missed > self._missed_seen:
-            self._error(ERR_MISSED_EDGES, missed - self._missed_seen)
+            self._error(_ERR_MISSED_EDGES, missed - self._missed_seen)
             self._missed_seen = missed
         p = self.parser
         tx = self.tx
         struct.pack_into(_LINK_STATS_FMT, tx.payload, 0, p.frames & 0xFFFF, p.crc_err & 0xFFFF, p.cobs_err & 0xFFFF,
                          p.overflow & 0xFFFF, (p.bad_len + p.bad_version) & 0xFFFF, p.unknown_id & 0xFFFF,
-                         self.seq_gap & 0xFFFF, getattr(self.uart, "overruns", 0xFFFF) & 0xFFFF)  # 0xFFFF: not measured (the board)
+                         self.seq_gap & 0xFFFF, self.uart.overruns & 0xFFFF if self._counts_overruns else 0xFFFF)  # 0xFFFF: not measured (the board)
         self.uart.write(tx.finish(M.LINK_STATS))
 
     def _watchdog(self, now, dt):
         mode = self.mode
         if mode != M.ARMED and mode != M.BENCH:  # (`mode in (...)` would build a tuple on every pass)
             return
-        if self.clock.ticks_diff(now, self._last_frame) >= LINK_TIMEOUT_MS:
+        if self.clock.ticks_diff(now, self._last_frame) >= _LINK_TIMEOUT_MS:
             self._enter(M.FAILSAFE)
-            self._error(ERR_FAILSAFE, LINK_TIMEOUT_MS)
+            self._error(_ERR_FAILSAFE, _LINK_TIMEOUT_MS)
             return
         stale = self.clock.ticks_diff(now, self._cmd_deadline) >= 0
         if mode == M.BENCH:

@@ -139,6 +139,22 @@ def frozen_manifest(board="slave", where=BUILD):
     return "\n".join(lines) + "\n"
 
 
+UNIX_BLOCK_BYTES = 32  # a GC block on the 64-bit unix port (4 words); a boxed float takes one
+
+
+def _live_floats(out):
+    """Floats alive at the end of a heap run: the F blocks of the heap map heap_slave.py prints after its last
+    collection. They cost the board nothing (floats live inside the object there), so they leave the figure."""
+    lines = out.splitlines()
+    try:
+        a = lines.index("heap_slave layout:")
+        b = lines.index("heap_slave layout end")
+    except ValueError:
+        return 0
+    return sum(ln.split(":", 1)[1].count("F") for ln in lines[a + 1:b] if ":" in ln and "GC" not in ln
+               and not ln.startswith(("mem", "stack", " No.")))
+
+
 def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSIZE, image=None):
     """Run tests/upy/heap_slave.py on the unix port: the whole slave (what="node") or its velocity loop ("loop"),
     the firmware from a ROMFS image (deploy="romfs", `image` or one built here), from .mpy files ("mpy") or from the
@@ -164,7 +180,9 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
     if not line:
         raise DdrError("the %s heap run from %s printed no figures: %s" % (what, deploy, out.strip()[-200:]))
     figures = {k: int(v) for k, v in (kv.split("=") for kv in line[0].split(";", 1)[1].split())}
-    figures["board_bytes"] = int(round(max(figures["used_built"], figures["used_peak"]) / UNIX_PER_BOARD))
+    figures["float_bytes"] = _live_floats(out) * UNIX_BLOCK_BYTES
+    used = max(figures["used_built"], figures["used_peak"]) - figures["float_bytes"]
+    figures["board_bytes"] = int(round(used / UNIX_PER_BOARD))
     return figures
 
 

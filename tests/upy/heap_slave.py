@@ -8,6 +8,7 @@
 # gc.collect, from `free0`, the baseline just before the firmware loads). The script itself allocates nothing after
 # the baseline but the objects the board would have too (pins, PWM, the UART and its 256-byte buffer).
 import gc
+import micropython
 import sys
 
 # The stand-ins for machine are built into the board's firmware and cost no heap there: loaded before the baseline.
@@ -161,6 +162,11 @@ def main(whole, image):
             modules += 1
             where = getattr(sys.modules[name], "__file__", "")
             assert not image or where.startswith("/rom/"), (name, where)  # every firmware module came from /rom
+    # the heap's block map (one letter a block, F a float): the host counts the floats still alive, which the
+    # 64-bit port boxes on the heap and the ESP8266 keeps inside the object (REPR_C): no heap there
+    print("heap_slave layout:")
+    micropython.mem_info(1)
+    print("heap_slave layout end")
     print("heap_slave %s: ok; heap_total=%d free_start=%d image_heap=%d free0=%d used_built=%d used_peak=%d "
           "used_end=%d low_water=%d ticks=%d modules=%d"
           % ("node" if whole else "loop", heap_total, free_start, image_heap, free0, used_built,
