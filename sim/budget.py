@@ -12,7 +12,8 @@ from sim.slave_sim import SlaveSim
 SET_SPEED_HZ = 50
 HEARTBEAT_HZ = 5
 MASTER_RATES = {"SET_SPEED": SET_SPEED_HZ, "HEARTBEAT": HEARTBEAT_HZ}
-SPREAD = 0.97  # right wheel speed / left
+SPREAD = 0.995  # right wheel speed / left: the two edge trains drift through every phase within a second
+MASTER_PERIOD_US = 20013.0  # the master's own clock: not locked to the slave's ticks, so every phase comes up
 
 
 class Master:
@@ -30,8 +31,13 @@ class Master:
         if msg_id == M.ACK:
             self.acks.append(tuple(M.unpack(msg_id, body)))
 
-    def send(self, msg_id, values, ack=False):
-        self.sim.host_write(bytes(self.tx.encode(msg_id, values, frame.FLAG_ACK_REQ if ack else 0)))
+    def send(self, msg_id, values, ack=False, t_us=None):
+        """Now, or at t_us (at or after now: the line keeps its order), on the master's own clock."""
+        data = bytes(self.tx.encode(msg_id, values, frame.FLAG_ACK_REQ if ack else 0))
+        if t_us is None:
+            self.sim.host_write(data)
+        else:
+            self.sim.down.send(data, t_us)
 
     def pump(self):
         data = self.sim.host_read()
@@ -43,13 +49,31 @@ def run(speed_rad_s, duration_s=3.0, cpu="central", cpu_factor=1.0, seed=0, conf
         settle_s=1.0, exact_passes=False):
     """The slave driven at `speed_rad_s` on both wheels for settle_s + duration_s; figures over the last
     duration_s. Returns a dict (see keys below)."""
+    if not 0.0 < speed_rad_s <= 100.0:
+        raise ValueError("the budget speed must be above 0 and at most 100 rad/s (what SET_SPEED accepts)")
+    if not 0.1 <= duration_s <= 600.0 or not 0.0 <= settle_s <= 60.0:
+        raise ValueError("the budget run needs 0.1 to 600 s measured after 0 to 60 s to settle")
+    from slave import node as node_mod
+
+    rated = node_mod.RATED_TOP_SPEED_CRAD_S
+    if speed_rad_s * 100.0 > rated:  # above the rated top speed: lift the clamp to see what the board would do
+        node_mod.RATED_TOP_SPEED_CRAD_S = 10000
+    try:
+        r = _run(speed_rad_s, duration_s, cpu, cpu_factor, seed, config, motors, settle_s, exact_passes)
+    finally:
+        node_mod.RATED_TOP_SPEED_CRAD_S = rated
+    r["rated_top_speed_rad_s"] = rated / 100.0
+    r["above_rated"] = speed_rad_s * 100.0 > rated
+    return r
+
+
+def _run(speed_rad_s, duration_s, cpu, cpu_factor, seed, config, motors, settle_s, exact_passes):
     sim = SlaveSim(link=True, seed=seed, config=config, motors=motors, cpu=cpu, cpu_factor=cpu_factor,
                    exact_passes=exact_passes)
     m = Master(sim)
     m.send(M.SET_MODE, (M.ARMED, 0), ack=True)
     crad_l = int(round(speed_rad_s * 100))
     crad_r = int(round(speed_rad_s * SPREAD * 100))
-    every_speed = 1e6 / SET_SPEED_HZ
     every_hb = 1e6 / HEARTBEAT_HZ
     next_speed = next_hb = sim.t_us + 20000.0
     marks = {}
@@ -69,12 +93,14 @@ def run(speed_rad_s, duration_s=3.0, cpu="central", cpu_factor=1.0, seed=0, conf
         if not settled and t >= end_settle:
             settled = True
             mark()
-        if t >= next_speed:
-            m.send(M.SET_SPEED, (crad_l, crad_r, 300))
-            next_speed += every_speed
-        if t >= next_hb:
-            m.send(M.HEARTBEAT, (int(t // 1000) & 0x3FFFFFFF, 0, 0, 0))
-            next_hb += every_hb
+        # frames go on the line at the master's own instants (up to one tick ahead), in time order
+        while next_speed < t + 10000.0 or next_hb < t + 10000.0:
+            if next_speed <= next_hb:
+                m.send(M.SET_SPEED, (crad_l, crad_r, 300), t_us=max(next_speed, t))
+                next_speed += MASTER_PERIOD_US
+            else:
+                m.send(M.HEARTBEAT, (int(next_hb // 1000) & 0x3FFFFFFF, 0, 0, 0), t_us=max(next_hb, t))
+                next_hb += every_hb
         sim.step()
         m.pump()
     loop = sim.loop

@@ -248,11 +248,13 @@ class SlaveSim:
 
     def _finish(self, t, work):
         """When `work` us of main-loop CPU starting at t is done, callbacks and GC taking theirs first."""
+        if work > STARVED_US:
+            raise Starved("one pass of the slave's main loop needs %.1f s of CPU at t = %.3f s" % (work * 1e-6, t * 1e-6))
         end = t + work
         while True:
-            self._offer_until(end)
+            self._offer_until(min(end, t + 2 * STARVED_US))
             done = self.irq.main_finish(t, work)
-            if done <= end:
+            if done <= end and done <= t + 2 * STARVED_US:
                 return done
             if done - t > STARVED_US:
                 raise Starved("the slave's main loop got no CPU for %.1f s at t = %.3f s: the encoder callbacks "
@@ -333,7 +335,10 @@ class SlaveSim:
             rest = 0.0
         else:
             first = 0.0
-            rest = self.costs["pass_idle" if uart is not None and uart.reads else "pass_guard"]
+            if uart is not None and uart.bytes_in:
+                rest = c("pass_idle")  # a pass that read something: all of it is work
+            else:
+                rest = self.costs["pass_idle" if uart is not None and uart.reads else "pass_guard"]
         if uart is not None:
             if uart.bytes_in:
                 rest += c("rx_byte", uart.bytes_in)

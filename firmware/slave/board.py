@@ -5,6 +5,7 @@
 # jumper leads to the REPL; nothing the master sends can (its traffic carries 0x03 bytes, Ctrl-C).
 # This module's top level has no branch, and must keep none: a Ctrl-C that arrived just before main.py turned it off
 # is raised at the first branch the VM takes, and that must lie inside run()'s try.
+import gc
 import os
 import time
 
@@ -110,7 +111,14 @@ def run():
                     micropython.kbd_intr(3)  # the REPL's Ctrl-C back (main.py turned it off)
                     return
                 uart = take_uart()
-            serve(start(uart, outputs))
+            node = start(uart, outputs)
+            # Collections only when an allocation fails: a function whose frame needs more than 11 words takes it
+            # from the heap and gives it back at once, every call (py/objfun.c), and the stock _boot.py's threshold
+            # (a quarter of the heap) would turn that churn into a ~1 ms GC pause every few hundred passes, each
+            # costing encoder counts at speed.
+            gc.collect()
+            gc.threshold(-1)
+            serve(node)
         except (Exception, KeyboardInterrupt):
             halt(outputs)
             time.sleep_ms(_RETRY_MS)

@@ -88,8 +88,14 @@ def check(cfg):
         _refuse("awc", "none, clamp or static")
     if not 0 < cfg["duty_limit"] <= 1023:
         _refuse("duty_limit", "1 to 1023")
-    if not 0 <= cfg["deadzone_comp"] < 1023:
-        _refuse("deadzone_comp", "0 to 1022")
+    if not 0 <= cfg["deadzone_comp"] <= 200:  # a compensation above the motor's dead-zone makes the wheel hunt
+        _refuse("deadzone_comp", "0 to 200")
+    if not (cfg["sign_l"] == 1 or cfg["sign_l"] == -1) or not (cfg["sign_r"] == 1 or cfg["sign_r"] == -1):
+        _refuse("sign_l and sign_r", "1 or -1")  # 0 is no feedback at all: a runaway
+    if not (cfg["direction_hint"] is True or cfg["direction_hint"] is False):
+        _refuse("direction_hint", "true or false")
+    if not 0.0 < cfg["hint_off_rad_s"] < cfg["hint_on_rad_s"] <= 20.0:
+        _refuse("hint_on_rad_s and hint_off_rad_s", "0 < off < on <= 20")
     if not 1 <= cfg["pwm_freq"] <= 1000:
         _refuse("pwm_freq", "1 to 1000 Hz")
     if not cfg["hint_off_rad_s"] < cfg["hint_on_rad_s"]:

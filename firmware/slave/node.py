@@ -42,7 +42,7 @@ _SPEED_LIMIT_CRAD_S = const(10000)  # |SET_SPEED| above 100 rad/s is refused as 
 # The rated top speed: the fastest both wheels can turn with the CPU budget held at the pessimistic end of the
 # calibration (0 overruns, jitter < 20 %, no count lost, >= 15 % CPU left: docs/cpu.md). Commands beyond it are
 # clamped to it, not refused: a position loop that asks for more gets the most the slave can count.
-RATED_TOP_SPEED_CRAD_S = 4500
+RATED_TOP_SPEED_CRAD_S = 4000
 _TELEMETRY_FMT = M.FORMATS[M.TELEMETRY]
 _HEARTBEAT_FMT = M.FORMATS[M.HEARTBEAT]
 _ACK_FMT = M.FORMATS[M.ACK]
@@ -216,6 +216,8 @@ class SlaveNode:
             return self._set_mode(v[0], v[1])
         if msg_id == M.SET_GAINS:
             return self._set_gains(v)
+        if (msg_id == M.GET_GAINS or msg_id == M.GET_CONFIG) and (mode == M.ARMED or mode == M.BENCH):
+            return M.BAD_STATE  # a reply costs the board ~2-4 ms: more than a pass may take while the wheels turn
         if msg_id == M.GET_GAINS:
             side = v[0]
             if side > 1:

@@ -164,6 +164,10 @@ def cmd_sim_encoders(args):
     from ddr import encbudget
 
     irq = {"gc_interval_us": args.gc_interval_ms * 1000.0} if args.gc_interval_ms else None
+    if args.rated is not None and args.rated > 100.0:
+        raise DdrError("--rated must be at most 100 rad/s (what SET_SPEED accepts)")
+    if args.duration > 60.0:
+        raise DdrError("--duration must be at most 60 s a row")
     if irq and args.gc_interval_ms <= 1.0:
         raise DdrError("--gc-interval-ms must be more than the 1 ms a GC pause lasts")
     rows = encbudget.table(duration_s=args.duration, irq=irq, hint=not args.no_hint, progress=_progress)
@@ -346,13 +350,16 @@ def cmd_sim_budget(args):
             raise DdrError(str(exc)) from None
         r["cpu_left_percent"] = round(100.0 - r["cpu_load_percent"], 1) if "cpu_load_percent" in r else None
         r["verdict"] = _budget_verdict(r)
+        for k in ("cpu_load_percent", "cpu_callbacks_percent", "cpu_main_percent", "tick_overruns",
+                  "tick_jitter_max_us", "counts_lost", "telemetry_hz", "heartbeat_hz", "speed_measured_rad_s"):
+            r.setdefault(k, None)
         rows.append(r)
         if not args.json:
             _progress(len(rows), len(args.speed))
     if args.json:
-        print(to_json(rows if len(rows) > 1 else rows[0]))
+        print(to_json(rows))
     else:
-        print_table(rows, ["speed_rad_s", "cpu", "cpu_load_percent", "cpu_callbacks_percent", "cpu_main_percent",
+        print_table(rows, ["speed_rad_s", "speed_measured_rad_s", "cpu", "cpu_load_percent", "cpu_callbacks_percent", "cpu_main_percent",
                            "tick_overruns", "tick_jitter_max_us", "counts_lost", "telemetry_hz", "heartbeat_hz",
                            "verdict"])
     return 0
@@ -363,6 +370,8 @@ def _budget_verdict(r):
     if r.get("slave_mode") == "STARVED":
         return "starved"
     bad = []
+    if r["slave_mode"] != "ARMED" or abs(r["speed_measured_rad_s"] - r["speed_rad_s"]) > 0.05 * r["speed_rad_s"]:
+        bad.append("speed not reached")
     if r["tick_overruns"]:
         bad.append("overruns")
     if r["tick_jitter_max_us"] >= 0.2 * r["tick_period_us"]:
@@ -371,7 +380,8 @@ def _budget_verdict(r):
         bad.append("counts")
     if r["cpu_load_percent"] > 85.0:
         bad.append("cpu")
-    return "ok" if not bad else "over: " + ",".join(bad)
+    verdict = "ok" if not bad else "over: " + ",".join(bad)
+    return verdict + (" (above rated)" if r.get("above_rated") else "")
 
 
 def cmd_bench(args):
@@ -456,11 +466,12 @@ def build_parser():
 
     bud = sim.add_parser("budget", help="the slave's CPU budget: both wheels at a speed, the link at its rates")
     bud.add_argument("--speed", type=POSITIVE, nargs="+", default=[30.0, 40.0, 45.0, 50.0],
-                     help="wheel speeds, rad/s (default 30 40 45 50)")
+                     help="wheel speeds, rad/s, at most 100 (default 30 40 45 50; above the rated top speed the "
+                          "slave's clamp is lifted for the run)")
     bud.add_argument("--cpu", choices=("central", "pessimistic"), default="pessimistic",
                      help="end of the CPU calibration (default pessimistic)")
     bud.add_argument("--cpu-factor", type=POSITIVE, default=1.0, help="scale every CPU cost (default 1)")
-    bud.add_argument("--duration", type=POSITIVE, default=3.0, help="seconds measured after 1 s to settle")
+    bud.add_argument("--duration", type=POSITIVE, default=3.0, help="seconds measured after 1 s to settle (0.1 to 600)")
     bud.add_argument("--seed", type=SEED, default=0)
     bud.add_argument("--json", action="store_true", help="print JSON")
     bud.set_defaults(func=cmd_sim_budget)

@@ -28,7 +28,10 @@ def brute(step, theta_samples, triggers, level):
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.sampled_from(sorted(MODES)), st.lists(st.floats(-0.2, 0.2), min_size=2, max_size=30),
+@given(st.sampled_from(sorted(MODES)),
+       # moves of at least 1e-9 rad (or none): a wheel's angle between two plant samples, not denormal dust whose
+       # edge times the linear interpolation cannot order
+       st.lists(st.floats(-0.2, 0.2).map(lambda x: x if abs(x) >= 1e-9 else 0.0), min_size=2, max_size=30),
        st.floats(-10.0, 10.0))
 def test_irq_edges_match_a_brute_force_walk(mode, moves, theta0):
     enc = Encoder(theta0=theta0)
