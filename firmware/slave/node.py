@@ -239,6 +239,8 @@ class SlaveNode:
         left = M.i16(body, 4)
         right = M.i16(body, 6)
         ttl = M.u16(body, 8)
+        if not ttl:
+            return M.BAD_ARG  # good for no time at all: it would only start a ramp from a speed never meant to hold
         if msg_id == M.SET_SPEED:
             if self.mode != M.ARMED:
                 return M.BAD_STATE

@@ -221,7 +221,10 @@ def tune_side(model, zeta=0.9, wn=None, settling=None, overshoot=None, do_optimi
 def position_gains(models):
     """Starting gains for the master's position loop from the slower wheel's speed bound (the master's issue
     refines them): the polar law's kp_rho, k_alpha, k_beta satisfy k_rho > 0, k_beta < 0, k_alpha > k_rho."""
-    wmax = min(m["omega_max_rad_s"] for m in models.values())
+    from slave import node
+
+    # the motors' bound, or the slave's rated top speed where that is lower (the CPU budget's, docs/cpu.md)
+    wmax = min([m["omega_max_rad_s"] for m in models.values()] + [node.RATED_TOP_SPEED_CRAD_S / 100.0])
     v_max = WHEEL_RADIUS_M * wmax
     k_rho = min(3.0, max(0.5, v_max / 0.3))  # saturate at 0.3 m of error
     return {"v_max_m_s": round(v_max, 4), "k_rho": round(k_rho, 3), "k_alpha": round(8.0 / 3.0 * k_rho, 3),
