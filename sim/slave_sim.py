@@ -104,7 +104,7 @@ class SlaveSim:
 
             from sim.uart import UartLine
 
-            self.down = UartLine(faults=uart_faults, seed=seed + 1)
+            self.down = UartLine(faults=uart_faults, seed=seed + 1, fifo=16)  # the board's RX: bursts of 16
             self.up = UartLine(seed=seed + 2)
             if store_path is None:
                 store_path = os.path.join(tempfile.mkdtemp(prefix="ddr-slave-"), "slave.json")

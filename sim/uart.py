@@ -24,8 +24,12 @@ NO_FAULTS = {
 class UartLine:
     """One direction of a serial link. send() at time t; bytes arrive one by one after their 10-bit time."""
 
-    def __init__(self, baud=115200, rxbuf=256, faults=None, seed=0):
+    def __init__(self, baud=115200, rxbuf=256, faults=None, seed=0, fifo=0):
         self.byte_us = 10 * 1e6 / baud
+        self.fifo = fifo  # RX FIFO threshold in bytes (the ESP8266 port: 16); 0: every byte at once
+        self._fifo = []
+        self._fifo_last = 0.0
+        self._tout_us = 2 * self.byte_us  # UART_RX_TOUT_THRHD: 2 byte times of idle line
         self.rxbuf = rxbuf
         self.faults = dict(NO_FAULTS)
         if faults:
@@ -92,23 +96,44 @@ class UartLine:
     def disconnect(self):
         self.connected = False
         self._wire.clear()
+        self._fifo.clear()
 
     def reconnect(self):
         self.connected = True
 
     def deliver(self, t_us):
-        """Move every byte that has arrived by t_us into the receive buffer; a full buffer loses bytes (overrun)."""
+        """Move every byte that has arrived by t_us into the receive buffer; a full buffer loses bytes (overrun).
+        With an RX FIFO (`fifo`, the board's end), bytes reach the buffer in bursts, as the ESP8266's RX interrupt
+        moves them: when the FIFO holds `fifo` bytes, or once the line has been idle for 2 byte times."""
         wire = self._wire
-        rx = self._rx
+        fifo = self._fifo
         while wire and wire[0][0] <= t_us:
-            _, b = wire.popleft()
+            a, b = wire.popleft()
             if not self.connected:
                 continue
-            if len(rx) >= self.rxbuf:
-                self.overruns += 1
+            if not self.fifo:
+                self._push(b)
                 continue
-            rx.append(b)
-            self.delivered += 1
+            if fifo and a - self._fifo_last > self._tout_us:  # the line went idle: the last burst moved then
+                self._flush()
+            fifo.append(b)
+            self._fifo_last = a
+            if len(fifo) >= self.fifo:
+                self._flush()
+        if fifo and t_us - self._fifo_last >= self._tout_us:
+            self._flush()
+
+    def _push(self, b):
+        if len(self._rx) >= self.rxbuf:
+            self.overruns += 1
+            return
+        self._rx.append(b)
+        self.delivered += 1
+
+    def _flush(self):
+        for b in self._fifo:
+            self._push(b)
+        self._fifo.clear()
 
     def take(self, n):
         out = bytes(self._rx[:n])
@@ -122,6 +147,8 @@ class UartLine:
         """When the next byte can be read: now if one is waiting, else its arrival time (inf: none on the way)."""
         if self._rx:
             return 0.0
+        if self._fifo:  # in the FIFO: moved when it fills or the line goes idle (never later than this)
+            return self._fifo_last + self._tout_us
         return self._wire[0][0] if self._wire else float("inf")
 
 

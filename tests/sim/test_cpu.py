@@ -135,3 +135,20 @@ def test_the_cost_table_was_measured_on_this_firmware():
         "the firmware changed since sim/cpu_costs.json was measured: run `ddr bench --calibrate` on a quiet machine")
     central, pessimistic = board_costs("central"), board_costs("pessimistic")
     assert set(central) == set(pessimistic) and all(pessimistic[k] >= central[k] for k in central)
+
+
+def test_the_board_receives_in_bursts_as_its_rx_interrupt_moves_the_fifo():
+    line = UartLine(fifo=16)
+    line.send(bytes(range(1, 16)), 0.0)  # 15 bytes: under the FIFO threshold
+    last = 15 * line.byte_us
+    line.deliver(last + 1.0)
+    assert line.waiting() == 0 and line.next_arrival() == pytest.approx(last + 2 * line.byte_us)
+    line.deliver(last + 2 * line.byte_us + 0.01)  # the line idle for 2 byte times: the burst moves
+    assert line.waiting() == 15
+    line.take(15)
+    line.send(bytes(range(1, 40)), 10000.0)  # 39 bytes back to back: 16, 16, then 7 after the line goes idle
+    seen = []
+    for k in range(1, 60):
+        line.deliver(10000.0 + k * line.byte_us + 0.5)
+        seen.append(line.waiting())
+    assert sorted(set(seen)) == [0, 16, 32, 39]
