@@ -15,7 +15,8 @@ from sim.hal import GpioPort, SimPin, SimPWM, PwmBank
 from slave import app
 from slave import pins as P
 from slave.node import SlaveNode
-from slave.quadrature import X1, X2, X4, QuadratureDecoder
+
+from bench_handler_upy import FORWARD, decoders  # (beside this script: the same decoders, timed directly there)
 
 REPEAT = 5
 
@@ -66,8 +67,6 @@ def float_div(n, _, a=12345.678, b=56.789):
 
 # --- scheduled encoder callbacks: micropython.schedule() + dispatch + the real handler -----------------------------
 
-A, B = 1 << 4, 1 << 5
-FORWARD = {X4: [A, A | B, B, 0], X2: [A, B, A, B], X1: [A, A, A, A]}
 _sched = micropython.schedule
 
 
@@ -85,15 +84,9 @@ def regs_sched(n, arg):
 
 
 def callbacks(out):
-    for mode in (X4, X2, X1):
-        for path, hint in (("channels", 0), ("hinted", 1)):
-            port = GpioPort()
-            pa = SimPin(port, 4)
-            pb = SimPin(port, 5)
-            dec = QuadratureDecoder(pa, pb, port.regs, 0, 4, 5, mode)
-            dec.hint = hint
-            arg = (port.regs, FORWARD[mode], pa.handler, pa)
-            out["callback_x%d_%s" % (mode, path)] = best(regs_sched, 50000, arg) - best(regs_only, 50000, arg)
+    for mode, path, port, pa, _ in decoders():
+        arg = (port.regs, FORWARD[mode], pa.handler, pa)
+        out["callback_x%d_%s" % (mode, path)] = best(regs_sched, 50000, arg) - best(regs_only, 50000, arg)
 
 
 # --- the slave node's passes --------------------------------------------------------------------------------------

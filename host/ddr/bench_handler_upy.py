@@ -33,8 +33,9 @@ def timed(h, regs, seq, pin):
     return time.ticks_diff(time.ticks_us(), t0)
 
 
-def main():
-    empty = Empty().handler
+def decoders():
+    """Every decode mode and handler path: (mode, path, port, pin A, decoder), the decoder's handler on pin A.
+    Shared with bench_cpu_upy.py, which times the same handlers through the scheduler."""
     for mode in (X4, X2, X1):
         for path, hint in (("channels", 0), ("hinted", 1)):
             port = GpioPort()
@@ -42,16 +43,23 @@ def main():
             pb = SimPin(port, 5)
             dec = QuadratureDecoder(pa, pb, port.regs, 0, 4, 5, mode)
             dec.hint = hint
-            seq = FORWARD[mode]
-            best = [1 << 30, 1 << 30, 1 << 30]
-            for _ in range(REPEAT):
-                for k, (f, h) in enumerate(((loop_only, empty), (timed, pa.handler), (timed, empty))):
-                    t = f(h, port.regs, seq, pa)
-                    if t < best[k]:
-                        best[k] = t
-            handler = (best[1] - best[0]) * 1000.0 / N
-            call = (best[2] - best[0]) * 1000.0 / N
-            print("%d %s %.1f %.1f %.3f" % (mode, path, handler, call, handler / call))
+            yield mode, path, port, pa, dec
 
 
-main()
+def main():
+    empty = Empty().handler
+    for mode, path, port, pa, _ in decoders():
+        seq = FORWARD[mode]
+        best = [1 << 30, 1 << 30, 1 << 30]
+        for _ in range(REPEAT):
+            for k, (f, h) in enumerate(((loop_only, empty), (timed, pa.handler), (timed, empty))):
+                t = f(h, port.regs, seq, pa)
+                if t < best[k]:
+                    best[k] = t
+        handler = (best[1] - best[0]) * 1000.0 / N
+        call = (best[2] - best[0]) * 1000.0 / N
+        print("%d %s %.1f %.1f %.3f" % (mode, path, handler, call, handler / call))
+
+
+if __name__ == "__main__":
+    main()
