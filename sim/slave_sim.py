@@ -35,6 +35,8 @@ STARVED_US = 500000.0  # a pass that cannot finish within this is a board livelo
 
 class Starved(RuntimeError):
     """The callbacks take the whole CPU: the main loop (and with it the control tick) never runs again."""
+
+
 # what each message costs the slave's CPU, by the calibration's path names
 _TX_PATH = {M.TELEMETRY: "telemetry", M.HEARTBEAT: "heartbeat", M.LINK_STATS: "link_stats", M.ACK: "tx_ACK",
             M.ERROR: "tx_ERROR", M.GAINS: "tx_GAINS", M.CONFIG: "tx_CONFIG"}
@@ -202,8 +204,9 @@ class SlaveSim:
             base = 2 * w + 1
             edges.extend(zip(times, [base - (b & 1) + (4 if k else 0) for b, k in zip(bounds, back)]))
             ts, ths = self._smp[w]
-            keep = max(0, bisect_left(ts, t0) - SUBSTEPS)  # the last chunk stays for reads still to come
-            self._smp[w] = (ts[keep:bisect_left(ts, t0)] + t, ths[keep:bisect_left(ts, t0)] + theta)
+            cut = bisect_left(ts, t0)
+            keep = max(0, cut - SUBSTEPS)  # the last chunk stays for reads still to come
+            self._smp[w] = (ts[keep:cut] + t, ths[keep:cut] + theta)
         edges.sort()
         self._edges = edges
         self._edge_i = 0
@@ -330,15 +333,14 @@ class SlaveSim:
         cpu.passes += 1
         cpu.polled += 1
         c = cpu.charge
+        # the work before the pass's duty write (a tick's own), and the rest (what a tick pass sends after it)
+        rest = 0.0
         if ticked:
-            first = c("tick")
-            rest = 0.0
+            before = c("tick")
+        elif uart is not None and uart.bytes_in:
+            before = c("pass_idle")  # a pass that read something: all of it is work
         else:
-            first = 0.0
-            if uart is not None and uart.bytes_in:
-                rest = c("pass_idle")  # a pass that read something: all of it is work
-            else:
-                rest = self.costs["pass_idle" if uart is not None and uart.reads else "pass_guard"]
+            before = self.costs["pass_idle" if uart is not None and uart.reads else "pass_guard"]
         if uart is not None:
             if uart.bytes_in:
                 rest += c("rx_byte", uart.bytes_in)
@@ -354,11 +356,11 @@ class SlaveSim:
             if uart.wait_us:
                 rest += uart.wait_us  # readinto waiting for a gap: the main loop is held, callbacks still run
                 uart.wait_us = 0.0
-        t_duty = self._finish(t, first) if first else t
-        changed = [b.signed_duty() for b in self.bridges] != self._u or self.loop is not self._wired
-        if not first:
-            t_duty = self._finish(t, rest)
+        if not ticked:  # outside a tick everything the pass did comes before its duty write (ESTOP, FAILSAFE)
+            before += rest
             rest = 0.0
+        t_duty = self._finish(t, before)
+        changed = [b.signed_duty() for b in self.bridges] != self._u or self.loop is not self._wired
         if changed:
             self._restart_chunk(t_duty)
         self.t_us = self._finish(t_duty, rest) if rest else t_duty
