@@ -1,4 +1,4 @@
-# Plots (the only module that imports matplotlib): velocity-loop comparisons as PNG files.
+# Plots (the only module that imports matplotlib): velocity-loop and path-tracking comparisons as PNG files.
 import matplotlib
 import numpy as np
 
@@ -6,6 +6,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from ddr.hwmodel import static_speed  # noqa: E402
+from ddr.tracking import cross_track  # noqa: E402
 
 
 def velocity_comparison(runs, path, title):
@@ -78,6 +79,125 @@ def tune_report(curves, path, title):
     ax_u.set_xlabel("time, s")
     ax_u.grid(alpha=0.3)
     ax_w.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+_RUN_COLOURS = ("tab:green", "tab:purple", "tab:brown")  # runs; the wheels keep blue (left) and red (right)
+_WHEEL_COLOURS = {"l": "tab:blue", "r": "tab:red"}
+_WHEEL_NAMES = {"l": "left", "r": "right"}
+
+
+def _run_label(label, result):
+    parts = []
+    if result.get("duration_s") is not None:
+        ratio = result.get("time_ratio")
+        parts.append("T %.2f s" % result["duration_s"] + (" (%.2fx bound)" % ratio if ratio is not None else ""))
+    if result.get("rms_error_m") is not None:
+        parts.append("RMS %.1f cm, max %.1f cm" % (100 * result["rms_error_m"], 100 * result["max_error_m"]))
+    if result.get("corner_overshoot_m") is not None:
+        parts.append("corner %.1f cm" % (100 * result["corner_overshoot_m"]))
+    if result.get("final_error_m") is not None:
+        parts.append("final %.1f cm" % (100 * result["final_error_m"]))
+    return label + (": " + ", ".join(parts) if parts else "")
+
+
+def _active_rows(trace, n):
+    try:
+        active = np.asarray(trace["active"]) > 0.5
+    except (KeyError, ValueError, IndexError):
+        active = np.ones(n, dtype=bool)
+    return active if active.any() else np.ones(n, dtype=bool)
+
+
+def _saturated_spans(t, saturated):
+    """(start, width) of each run of saturated rows, a row lasting until the next tick."""
+    if t.size == 0 or not saturated.any():
+        return []
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    edges = np.diff(np.concatenate([[0], saturated.astype(np.int8), [0]]))
+    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    return [(float(t[a]), float(t[b - 1] - t[a] + dt)) for a, b in zip(starts, ends)]
+
+
+def tracking_comparison(runs, path, title, duty_limit=1023):
+    """runs: 1 to 3 of (label, result, trace, reference) as ddr.tracking.summary takes and returns them. Path in x/y
+    against the reference, cross-track error over time, then per run its wheel speeds and duties."""
+    n = len(runs)
+    fig = plt.figure(figsize=(13, 4.6 + 2.5 * n))
+    gs = fig.add_gridspec(1 + n, 2, height_ratios=[1.9] + [1.0] * n)
+    ax_xy = fig.add_subplot(gs[0, 0])
+    ax_e = fig.add_subplot(gs[0, 1])
+    drawn = []
+    shared = None
+    err_max = 0.0
+    for i, (label, result, trace, reference) in enumerate(runs):
+        colour = _RUN_COLOURS[i % len(_RUN_COLOURS)]
+        xy = np.asarray(reference["xy"], dtype=float).reshape(-1, 2)
+        if not any(xy.shape == d.shape and np.array_equal(xy, d) for d in drawn):
+            tag = "" if not drawn else " (%s)" % label
+            ax_xy.plot(xy[:, 0], xy[:, 1], "k-", lw=1, alpha=0.7, label="reference" + tag)
+            corners = list(reference.get("corners") or [])
+            if corners:
+                ax_xy.plot(xy[corners, 0], xy[corners, 1], "kx", ms=7, label="corners" + tag)
+            start, goal = reference.get("start"), reference.get("goal")
+            start = xy[0] if start is None else start
+            goal = xy[-1] if goal is None else goal
+            ax_xy.plot(start[0], start[1], "ko", ms=5, label="start" + tag)
+            ax_xy.plot(goal[0], goal[1], "k*", ms=11, label="goal" + tag)
+            drawn.append(xy)
+        t = np.asarray(trace["t_s"], dtype=float)
+        x, y = np.asarray(trace["x_m"], dtype=float), np.asarray(trace["y_m"], dtype=float)
+        active = _active_rows(trace, t.size)
+        t0 = float(t[active][0])
+        ax_xy.plot(x, y, color=colour, lw=1.3, label=label)
+        err = cross_track(x[active], y[active], xy)
+        ax_e.plot(t[active] - t0, 100 * err, color=colour, lw=1.1, label=_run_label(label, result))
+        err_max = max(err_max, 100 * float(err.max()))
+
+        ax_w = fig.add_subplot(gs[1 + i, 0], sharex=ax_e, sharey=shared[0] if shared else None)
+        ax_u = fig.add_subplot(gs[1 + i, 1], sharex=ax_e, sharey=shared[1] if shared else None)
+        shared = shared or (ax_w, ax_u)
+        tt = t - t0
+        saturated = np.zeros(t.size, dtype=bool)
+        for side in ("l", "r"):
+            c, name = _WHEEL_COLOURS[side], _WHEEL_NAMES[side]
+            ax_w.plot(tt, trace["setpoint_" + side], "--", color=c, lw=1, label="%s setpoint" % name)
+            ax_w.plot(tt, trace["omega_true_" + side], "-", color=c, lw=1.1, alpha=0.8, label="%s true" % name)
+            duty = np.asarray(trace["duty_" + side])
+            saturated |= np.abs(duty) >= duty_limit
+            ax_u.plot(tt, duty, "-", color=c, lw=1, label="%s duty" % name)
+        for sign in (1, -1):
+            ax_u.axhline(sign * duty_limit, color="grey", ls="-.", lw=0.8,
+                         label="\u00b1%d limit" % duty_limit if sign > 0 else None)
+        spans = _saturated_spans(tt, saturated)
+        if spans:
+            ax_u.broken_barh(spans, (0, 1), transform=ax_u.get_xaxis_transform(), color="tab:orange", alpha=0.2,
+                             label="saturated (either wheel)")
+        ax_u.set_ylim(-1.15 * duty_limit, 1.15 * duty_limit)
+        for ax, what in ((ax_w, "wheel speeds"), (ax_u, "duty")):
+            ax.set_title("%s: %s" % (label, what), fontsize=9, color=colour)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc="best", ncol=2)
+        ax_w.set_ylabel("wheel speed, rad/s")
+        ax_u.set_ylabel("duty (of %d)" % duty_limit)
+        if i == n - 1:
+            ax_w.set_xlabel("time from start, s")
+            ax_u.set_xlabel("time from start, s")
+    ax_xy.set_aspect("equal", adjustable="datalim")
+    ax_xy.set_xlabel("x, m")
+    ax_xy.set_ylabel("y, m")
+    ax_xy.set_title("path (true pose)", fontsize=9)
+    ax_xy.grid(alpha=0.3)
+    ax_xy.legend(fontsize=7, loc="best")
+    ax_e.set_xlabel("time from start, s")
+    ax_e.set_ylabel("cross-track error, cm")
+    ax_e.set_title("distance to the reference", fontsize=9)
+    ax_e.grid(alpha=0.3)
+    ax_e.set_ylim(0, (err_max or 1.0) * (1.15 + 0.1 * n))  # headroom for the legend
+    ax_e.legend(fontsize=7, loc="upper right")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
