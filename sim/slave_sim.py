@@ -131,6 +131,9 @@ class SlaveSim:
         self._new_chunk(0.0)
         self._busy0 = 0.0
         self.resets = 0
+        # what is known of the line to the slave ends here: a co-simulated master may still send from then on, so
+        # idle passes are not fast-forwarded beyond it (sim/robot_sim.py)
+        self.horizon_us = float("inf")
 
     # the firmware ------------------------------------------------------------------------------------------------
 
@@ -297,7 +300,10 @@ class SlaveSim:
         arrive = self.down.next_arrival()
         if arrive <= t:
             return None
-        return min(due - self._guard_us, arrive), self.costs["pass_idle"]
+        until = min(due - self._guard_us, arrive, self.horizon_us)
+        if until <= t:
+            return None
+        return until, self.costs["pass_idle"]
 
     def _pass(self):
         """One main-loop pass (or a run of idle ones); returns True when it ran the control tick."""
@@ -369,6 +375,28 @@ class SlaveSim:
         elif t >= due and self.loop is loop:  # (a loop the firmware has just rebuilt is not due yet)
             raise RuntimeError("the firmware's loop did not tick when due")
         return ticked
+
+    def run_until(self, t_us, horizon_us=float("inf")):
+        """Main-loop passes until the next one would start at or after t_us, none fast-forwarded beyond
+        horizon_us. Returns the ticks run."""
+        self.horizon_us = horizon_us
+        ticks = 0
+        try:
+            while self.t_us < t_us:
+                if self._pass():
+                    ticks += 1
+        finally:
+            self.horizon_us = float("inf")
+        return ticks
+
+    def wheel_angles(self, t):
+        """The wheels' true angles (rad) at t, within the present chunk (linear between its samples)."""
+        out = []
+        for ts, th in self._smp:
+            j = min(max(bisect_left(ts, t), 1), len(ts) - 1)
+            a = (t - ts[j - 1]) / (ts[j] - ts[j - 1]) if ts[j] > ts[j - 1] else 1.0
+            out.append(th[j - 1] + (th[j] - th[j - 1]) * a)
+        return out
 
     def step(self):
         """Run main-loop passes up to and including the next control tick; returns the tick's time (us)."""

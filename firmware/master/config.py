@@ -1,0 +1,79 @@
+# The master's settings: robot geometry, limits, the position controller and its gains, with the checks they must pass.
+#
+# Geometry placeholders until the robot is measured: 35 mm wheels, 200 mm between the wheel contact points (the
+# example robot of reference/control.md section 5). w_max is the slave's rated top speed (slave/node.py: 40 rad/s,
+# below the placeholder motor's 50 rad/s bound): the position loop never asks for more than the slave can count.
+# wheel_accel is the acceleration budget of the speed profiles: the placeholder motor at full duty accelerates at
+# (K (1023 - dead-zone) - w) / tau = 520 rad/s^2 from rest and 120 rad/s^2 at 40 rad/s; 300 leaves the PI room
+# at every speed but the top few rad/s. docs/tracking.md has the tuning behind every gain.
+
+DEFAULTS = {
+    "wheel_radius_l_m": 0.035,
+    "wheel_radius_r_m": 0.035,
+    "wheel_separation_m": 0.20,
+    "encoder_lines": 390,  # lines per channel: counts per wheel turn = lines x the slave's decode mode
+    "w_max_rad_s": 40.0,  # wheel-speed bound for every command
+    "wheel_accel_rad_s2": 300.0,  # speed profiles' acceleration budget, per wheel
+    "wheel_decel_rad_s2": 450.0,  # and their braking budget (reversed duty brakes harder: 920 rad/s^2 from 40 rad/s)
+    "loop_hz": 50,  # position loop and SET_SPEED rate
+    "ttl_ms": 100,  # each SET_SPEED holds this long: a master that stops sending stops the robot within it
+    "latency_s": 0.05,  # telemetry age + the tick + the wheel loop's response: controllers act on the pose predicted this far ahead
+    "controller": "pursuit",  # p, pd, pursuit or kanayama (master/follow.py)
+    "lookahead_m": 0.08,  # carrot / look-ahead distance at rest
+    "lookahead_time_s": 0.08,  # look-ahead grows by speed x this
+    "kp_heading": 10.0,  # p / pd: rad/s per rad of bearing error
+    "kd_heading": 0.2,  # pd: rad/s per rad/s
+    "kx": 10.0,  # kanayama: 1/s
+    "ky": 64.0,  # kanayama: 1/m^2 (critically damped with kth: ky = kth^2 / 4)
+    "kth": 16.0,  # kanayama: 1/m
+    "k_along": 6.0,  # 1/s: speed per metre the robot is behind its along-track reference
+    "k_turn": 12.0,  # 1/s: turn rate per rad of heading error near the end of a turn
+    "tol_m": 0.003,  # a stopping end is reached within this (and below 2 cm/s)
+    "corner_radius_m": 0.0,  # 0: stop and turn at a polyline's corners; > 0: round them with arcs of this radius
+}
+
+_RANGES = {  # key: (low, high), inclusive
+    "wheel_radius_l_m": (0.005, 0.5),
+    "wheel_radius_r_m": (0.005, 0.5),
+    "wheel_separation_m": (0.02, 2.0),
+    "encoder_lines": (1, 100000),
+    "w_max_rad_s": (1.0, 100.0),
+    "wheel_accel_rad_s2": (1.0, 5000.0),
+    "loop_hz": (10, 100),
+    "ttl_ms": (20, 300),
+    "latency_s": (0.0, 0.3),
+    "lookahead_m": (0.01, 2.0),
+    "lookahead_time_s": (0.0, 2.0),
+    "kp_heading": (0.0, 100.0),
+    "kd_heading": (0.0, 10.0),
+    "kx": (0.0, 100.0),
+    "ky": (0.0, 10000.0),
+    "kth": (0.0, 200.0),
+    "k_along": (0.0, 50.0),
+    "wheel_decel_rad_s2": (1.0, 5000.0),
+    "k_turn": (0.5, 100.0),
+    "tol_m": (0.0005, 0.1),
+    "corner_radius_m": (0.0, 2.0),
+}
+
+
+def merged(overrides):
+    """Defaults updated with `overrides`, checked; raises ValueError naming the bad key."""
+    cfg = {}
+    for key in DEFAULTS:
+        cfg[key] = DEFAULTS[key]
+    if overrides:
+        for key in overrides:
+            if key not in DEFAULTS:
+                raise ValueError("unknown master setting " + key)
+            cfg[key] = overrides[key]
+    for key in _RANGES:
+        lo, hi = _RANGES[key]
+        v = cfg[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
+            raise ValueError("%s must be a number from %g to %g" % (key, lo, hi))
+    if cfg["controller"] not in ("p", "pd", "pursuit", "kanayama"):
+        raise ValueError("controller must be p, pd, pursuit or kanayama")
+    if 1000 % cfg["loop_hz"]:
+        raise ValueError("loop_hz must divide 1000 (a whole number of ms per tick)")
+    return cfg

@@ -1,0 +1,156 @@
+# Goals and their legs: a point (with or without a final heading), a list of points (stop at each or pass through),
+# or a path, planned as the sequence of turns in place and drives the master runs one after the other.
+#
+# A point is reached the way the time-optimal bound says (reference/control.md section 5): turn in place towards
+# it (or away from it, and reverse, when it lies behind: the shorter turn), then drive straight, then turn to the
+# final heading if one is asked for. Paths are driven in one leg from their first vertex, after a turn onto their
+# first heading if the robot does not face it. A polyline's corners are either stopped at and turned in place
+# (`corner_radius` 0) or rounded by arcs of that radius and driven through.
+import math
+
+from master import paths
+from master.follow import DriveLeg, TurnLeg
+from master.odometry import wrap
+
+HANDOVER_RAD = 0.15  # a turn before a drive ends here: the drive's steering takes out the rest
+FINAL_TOL_RAD = 0.01  # a final heading is held to this
+ALIGNED_RAD = 0.03  # no turn leg before a drive the robot already faces to within this
+
+RUNNING = 0
+DONE = 1
+
+
+class Goal:
+    def __init__(self, kind, legs):
+        if not legs:
+            raise ValueError("a goal needs at least one leg")
+        self.kind = kind
+        self.legs = legs
+        self.i = 0
+
+    def leg(self):
+        return self.legs[self.i] if self.i < len(self.legs) else None
+
+    def progress(self):
+        """Legs done and legs in all (the host shows it)."""
+        return self.i, len(self.legs)
+
+    def step(self, follower, x, y, theta, v_meas, w_meas, dt, out):
+        """(v, w) into out for this tick; returns RUNNING or DONE."""
+        leg = self.leg()
+        if leg is None:
+            out[0] = 0.0
+            out[1] = 0.0
+            return DONE
+        # act on where the robot will be when this command takes effect, not where the last telemetry saw it
+        lead = follower.cfg["latency_s"]
+        th = theta + w_meas * lead
+        if isinstance(leg, TurnLeg):
+            done = follower.turn(leg, th, w_meas, out)
+        else:
+            d = v_meas * lead
+            done = follower.drive(leg, x + d * math.cos(theta), y + d * math.sin(theta), th, v_meas, dt, out)
+        if done:
+            self.i += 1
+            nxt = self.leg()
+            if nxt is None:
+                out[0] = 0.0
+                out[1] = 0.0
+                return DONE
+            if isinstance(leg, TurnLeg) and isinstance(nxt, DriveLeg):
+                return RUNNING  # this tick's turn command stands; the drive starts next tick
+        return RUNNING
+
+
+class Planner:
+    """Turns goal descriptions into Goals, with the robot's geometry and limits (profiles need them)."""
+
+    def __init__(self, geometry, w_max, decel, corner_radius):
+        self.g = geometry
+        self.w_max = w_max
+        self.accel_lin = min(geometry.r_l, geometry.r_r) * decel  # wheel rad/s^2 -> m/s^2: the profiles brake with it
+        self.corner_radius = corner_radius
+
+    def _drive(self, path, reverse=False, stop=True):
+        path.profile(self.g, self.w_max, self.accel_lin, 1e9, 0.0 if stop else 1e9)
+        return DriveLeg(path, reverse, stop)
+
+    def _to_point(self, legs, x0, y0, th0, x, y, allow_reverse=True):
+        """Legs from (x0, y0) heading th0 to (x, y); returns the heading the robot arrives with."""
+        d = math.hypot(x - x0, y - y0)
+        if d < 0.002:
+            return th0
+        bearing = math.atan2(y - y0, x - x0)
+        reverse = allow_reverse and abs(wrap(bearing - th0)) > 0.5 * math.pi
+        face = wrap(bearing + math.pi) if reverse else bearing
+        if abs(wrap(face - th0)) > ALIGNED_RAD:
+            legs.append(TurnLeg(face, HANDOVER_RAD))
+        legs.append(self._drive(paths.Path([x0, x], [y0, y]), reverse))
+        return face
+
+    def point(self, pose, x, y, heading=None):
+        legs = []
+        th = self._to_point(legs, pose[0], pose[1], pose[2], x, y)
+        if heading is not None and (abs(wrap(heading - th)) > 0.5 * FINAL_TOL_RAD or not legs):
+            legs.append(TurnLeg(wrap(heading), FINAL_TOL_RAD))
+        if not legs:
+            raise ValueError("the robot is already at that point")
+        return Goal("point", legs)
+
+    def points(self, pose, xs, ys, stop=True):
+        """Through every point in order: stopping at each (turn, drive) or passing through (one rounded path)."""
+        if len(xs) < 1 or len(xs) != len(ys):
+            raise ValueError("a points goal needs at least one point")
+        legs = []
+        if stop:
+            x0, y0, th = pose
+            for x, y in zip(xs, ys):
+                th = self._to_point(legs, x0, y0, th, x, y, allow_reverse=False)
+                x0, y0 = x, y
+            if not legs:
+                raise ValueError("the robot is already at every point")
+            return Goal("points", legs)
+        return self.path(pose, [pose[0]] + list(xs), [pose[1]] + list(ys), kind="points", corners="round")
+
+    def path(self, pose, xs, ys, speeds=None, kind="path", corners=None):
+        """A polyline from xs, ys (its first vertex is where the robot starts it). corners: "stop" to stop and turn
+        at every corner sharper than 30 degrees, "round" to round them by corner_radius, None for the planner's
+        choice (round when corner_radius > 0)."""
+        if corners is None:
+            corners = "round" if self.corner_radius > 0 else "stop"
+        legs = []
+        x0, y0, th0 = pose
+        if math.hypot(xs[0] - x0, ys[0] - y0) > 0.01:
+            th0 = self._to_point(legs, x0, y0, th0, xs[0], ys[0], allow_reverse=False)
+        if corners == "round" and speeds is None:
+            path = paths.rounded(xs, ys, self.corner_radius)
+            pieces = [path]
+        elif corners == "round":
+            pieces = [paths.Path(xs, ys, speeds)]
+        else:
+            pieces = []
+            start = 0
+            for i in range(1, len(xs) - 1):
+                a = wrap(math.atan2(ys[i + 1] - ys[i], xs[i + 1] - xs[i]) -
+                         math.atan2(ys[i] - ys[i - 1], xs[i] - xs[i - 1]))
+                if abs(a) > math.radians(30.0):
+                    pieces.append(paths.Path(xs[start:i + 1], ys[start:i + 1],
+                                             speeds[start:i + 1] if speeds else None))
+                    start = i
+            pieces.append(paths.Path(xs[start:], ys[start:], speeds[start:] if speeds else None))
+        for p in pieces:
+            h = p.heading(0)
+            if abs(wrap(h - th0)) > ALIGNED_RAD:
+                legs.append(TurnLeg(h, HANDOVER_RAD if legs or abs(wrap(h - th0)) < 1.0 else HANDOVER_RAD))
+            legs.append(self._drive(p))
+            th0 = p.heading(p.n - 2)
+        return Goal(kind, legs)
+
+    def curve(self, pose, path, kind):
+        """A generated path (paths.circle, paths.lemniscate) laid out from the robot's pose."""
+        legs = []
+        h = path.heading(0)
+        if abs(wrap(h - pose[2])) > ALIGNED_RAD:
+            legs.append(TurnLeg(h, HANDOVER_RAD))
+        legs.append(self._drive(path))
+        return Goal(kind, legs)

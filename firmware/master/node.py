@@ -1,0 +1,276 @@
+# The master's main loop: modes, the position loop at its rate, the slave link's rules, and stopping on every fault.
+#
+# Modes: BOOT (until the slave is heard, disarmed and its decode mode known) -> IDLE (slave disarmed) -> arm() ->
+# ARMED (slave armed, wheels commanded to zero) -> go(goal) -> RUNNING -> the goal is reached, or stop() -> ARMED.
+# Any fault (the slave unheard for LOST_MS, the slave in FAILSAFE or ESTOP, a slave reboot, a refused or unanswered
+# mode change, an exception in the loop) drops the goal, commands zero, and leaves FAULT with the reason in `fault`;
+# clear() goes back through BOOT. estop() latches the slave's ESTOP; clear() releases it.
+# The loop is the slave's in style: poll() never raises, it runs the tick when due and otherwise reads the UART;
+# everything sent goes out in the tick's pass. docs/tracking.md has the timing.
+import math
+
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(x):  # type: ignore[misc]
+        return x
+
+from common import messages as M
+from master import config as config_mod
+from master.follow import Follower
+from master.goal import DONE, Planner
+from master.kinematics import Geometry
+from master.odometry import Odometry
+from master.slave_link import ACKED, PENDING, SlaveLink
+
+# master modes
+BOOT = 0
+IDLE = 1
+ARMED = 2
+RUNNING = 3
+FAULT = 4
+ESTOP = 5
+MODE_NAMES = ("BOOT", "IDLE", "ARMED", "RUNNING", "FAULT", "ESTOP")
+# fault reasons
+F_NONE = 0
+F_SLAVE_LOST = 1  # no telemetry for LOST_MS
+F_SLAVE_FAILSAFE = 2  # the slave stopped on its own (its link watchdog)
+F_SLAVE_ESTOP = 3
+F_SLAVE_RESET = 4  # the slave rebooted under us
+F_REFUSED = 5  # the slave refused a mode change
+F_NO_ACK = 6  # a mode change went unanswered
+F_CRASH = 7  # the master's loop raised
+FAULT_NAMES = ("none", "slave lost", "slave failsafe", "slave estop", "slave reset", "refused", "no ack", "crash")
+LOST_MS = 200  # ten telemetry frames missed
+_HEARTBEAT_TICKS = const(10)  # 5 Hz at 50 Hz
+
+
+class MasterNode:
+    reraise = False  # tests: poll() re-raises instead of faulting
+
+    def __init__(self, uart, clock, overrides=None):
+        self.clock = clock
+        cfg = config_mod.merged(overrides)
+        self.cfg = cfg
+        self.geometry = Geometry(cfg["wheel_radius_l_m"], cfg["wheel_radius_r_m"], cfg["wheel_separation_m"])
+        self.w_max = cfg["w_max_rad_s"]
+        self.odometry = Odometry(self.geometry, cfg["encoder_lines"])  # x1 until the slave says its mode
+        self.odometry.set_limit(self.w_max, 0.02)
+        self.follower = Follower(cfg, self.geometry, self.w_max, cfg["wheel_accel_rad_s2"])
+        self.planner = Planner(self.geometry, self.w_max, cfg["wheel_decel_rad_s2"], cfg["corner_radius_m"])
+        self.link = SlaveLink(uart, clock, self.odometry.update)
+        self.period_us = 1000000 // cfg["loop_hz"]
+        self.dt = 1.0 / cfg["loop_hz"]
+        self._next = clock.ticks_add(clock.ticks_us(), self.period_us)
+        self._t0 = clock.ticks_ms()
+        self.mode = BOOT
+        self.fault = F_NONE
+        self.goal = None
+        self.goals_done = 0
+        self.ticks = 0
+        self.overruns = 0
+        self.crashes = 0
+        self.scale = 1.0  # last factor the wheel bound put on (v, w)
+        self._body = [0.0, 0.0]  # (v, w) wanted
+        self._wheels = [0.0, 0.0]  # rad/s commanded
+        self._meas = [0.0, 0.0]
+        self._estop = 0  # ESTOP frames still to send
+        self._want = -1  # slave mode being requested (-1: none)
+        self._boot_step = 0
+        self._clearing = False
+
+    # commands (the host link calls these; each returns an ACK result) -----------------------------------------
+
+    def arm(self):
+        if self.mode != IDLE:
+            return M.BAD_STATE
+        self._ask_mode(M.ARMED, 0)
+        return M.OK
+
+    def disarm(self):
+        if self.mode not in (ARMED, RUNNING):
+            return M.BAD_STATE
+        self.goal = None
+        self._ask_mode(M.DISARMED, 0)
+        self.mode = IDLE
+        return M.OK
+
+    def go(self, goal):
+        """Start a goal (a master.goal.Goal from self.planner) from the present pose."""
+        if self.mode != ARMED and self.mode != RUNNING:
+            return M.BAD_STATE
+        self.goal = goal
+        self.mode = RUNNING
+        return M.OK
+
+    def stop(self):
+        if self.mode == RUNNING:
+            self.goal = None
+            self.mode = ARMED
+        return M.OK
+
+    def estop(self):
+        self.goal = None
+        self._estop = 3  # sent in the next three ticks: a lost frame must not lose the stop
+        self.mode = ESTOP
+        return M.OK
+
+    def clear(self):
+        """After a fault or an ESTOP: back through BOOT (the slave is disarmed, ESTOP released)."""
+        if self.mode != FAULT and self.mode != ESTOP:
+            return M.BAD_STATE
+        self._estop = 0
+        self.fault = F_NONE
+        self.mode = BOOT
+        self._boot_step = 0
+        self._clearing = True
+        return M.OK
+
+    def pose(self):
+        o = self.odometry
+        return o.x, o.y, o.heading()
+
+    # the main loop --------------------------------------------------------------------------------------------
+
+    def poll(self):
+        """One main-loop pass; returns True when it ran the tick. Never raises."""
+        try:
+            clock = self.clock
+            if clock.ticks_diff(self._next, clock.ticks_us()) <= 0:
+                self._tick()
+                return True
+            self.link.receive()
+            return False
+        except Exception:
+            if self.reraise:
+                raise
+            self.crashes += 1
+            self._fail(F_CRASH)
+            return True
+
+    def next_due(self):
+        return self._next
+
+    def _fail(self, reason):
+        self.goal = None
+        if self.mode != ESTOP:
+            self.mode = FAULT
+            self.fault = reason
+
+    def _ask_mode(self, mode, clear):
+        self._want = mode
+        self.link.request(M.SET_MODE, (mode, clear))
+
+    def _tick(self):
+        clock = self.clock
+        now = clock.ticks_us()
+        self._next = clock.ticks_add(self._next, self.period_us)
+        if clock.ticks_diff(self._next, now) <= 0:  # a whole period late: count it, start again from now
+            self.overruns += 1
+            self._next = clock.ticks_add(now, self.period_us)
+        self.ticks += 1
+        link = self.link
+        self._check_link()
+        mode = self.mode
+        if mode == BOOT:
+            self._boot()
+        elif self._want >= 0 and not link.busy():
+            self._mode_answered()
+        moving = self.mode == RUNNING
+        if moving:
+            self._drive()
+        w = self._wheels
+        if not moving:
+            w[0] = 0.0
+            w[1] = 0.0
+        if self._estop > 0:
+            self._estop -= 1
+            link.uart.write(link.tx.encode(M.ESTOP, (0,)))
+        elif not link.flush() and link.mode == M.ARMED and (self.mode == ARMED or self.mode == RUNNING):
+            link.send_speed(int(w[0] * 100.0), int(w[1] * 100.0), self.cfg["ttl_ms"])
+        if self.ticks % _HEARTBEAT_TICKS == 0:
+            link.send_heartbeat(clock.ticks_diff(clock.ticks_ms(), self._t0), self.mode, self.fault, 0)
+
+    def _check_link(self):
+        link = self.link
+        mode = self.mode
+        if link.mode < 0:
+            return  # never heard: BOOT waits
+        if link.age_ms() > LOST_MS:
+            if mode != BOOT and mode != FAULT:
+                self._fail(F_SLAVE_LOST)
+            return
+        if mode == ESTOP:
+            return
+        s = link.mode
+        if s == M.ESTOPPED and mode != BOOT:
+            self.goal = None
+            self.mode = ESTOP
+            self.fault = F_SLAVE_ESTOP
+        elif mode == ARMED or mode == RUNNING:
+            if s == M.FAILSAFE:
+                self._fail(F_SLAVE_FAILSAFE)
+            elif s != M.ARMED and self._want != M.ARMED:
+                self._fail(F_SLAVE_RESET if link.reboots else F_SLAVE_FAILSAFE)
+
+    def _boot(self):
+        """Bring the slave to a known state: heard, DISARMED, its decode mode read (it may have been running)."""
+        link = self.link
+        if link.mode < 0 or link.age_ms() > LOST_MS or link.busy():
+            return
+        if self._boot_step == 0:
+            if link.mode == M.ESTOPPED and not self._clearing:
+                self.mode = ESTOP  # latched by someone: only clear() releases it
+                self.fault = F_SLAVE_ESTOP
+                return
+            if link.mode != M.DISARMED:
+                link.request(M.SET_MODE, (M.DISARMED, 1 if self._clearing else 0))
+            self._boot_step = 1
+        elif self._boot_step == 1:
+            if link.mode != M.DISARMED and link.req_state != ACKED:
+                self._boot_step = 0  # refused or unanswered: try again
+                return
+            link.config = None
+            link.request(M.GET_CONFIG, (0,))
+            self._boot_step = 2
+        elif self._boot_step == 2:
+            if link.req_state != ACKED or link.config is None:
+                self._boot_step = 1
+                return
+            self.odometry.set_counts_per_rev(self.cfg["encoder_lines"] * link.config[0])
+            self.odometry.set_limit(self.w_max, 0.02)
+            self.odometry.resync()
+            self._clearing = False
+            self.mode = IDLE
+
+    def _mode_answered(self):
+        link = self.link
+        want = self._want
+        self._want = -1
+        if link.req_state == PENDING:
+            return
+        if link.req_state != ACKED:
+            self._fail(F_REFUSED if link.req_state == 2 else F_NO_ACK)
+            return
+        if want == M.ARMED and self.mode == IDLE:
+            self.mode = ARMED
+
+    def _drive(self):
+        link = self.link
+        g = self.geometry
+        meas = self._meas
+        g.forward(link.speed[0], link.speed[1], meas)
+        o = self.odometry
+        body = self._body
+        if self.goal.step(self.follower, o.x, o.y, o.theta, meas[0], meas[1], self.dt, body) == DONE:
+            self.goal = None
+            self.goals_done += 1
+            self.mode = ARMED
+            body[0] = 0.0
+            body[1] = 0.0
+        v = body[0]
+        w = body[1]
+        if v != v or w != w or math.isinf(v) or math.isinf(w):  # never send a non-finite command
+            v = w = 0.0
+            self._fail(F_CRASH)
+        self.scale = g.wheel_command(v, w, self.w_max, self._wheels)

@@ -1,0 +1,163 @@
+# The master's end of the slave link: commands out, telemetry and replies in, and the link's health.
+#
+# Everything the master sends goes out in its tick pass (the node calls send_*), at most one request awaiting an ACK
+# at a time, retried on timeout. Received frames are handled as they arrive, in any pass: TELEMETRY (50 Hz) is the
+# odometry's input and the link's pulse; a gap in its sequence numbers is counted. docs/protocol.md has the frames.
+import struct
+
+from common import frame
+from common import messages as M
+
+_RX_BYTES_PER_PASS = 16  # bytes read per pass, one at a time: the ESP8266's UART.any() says only 0 or 1, and
+#                          readinto() asked for more than is waiting holds the loop for a 1 ms gap
+_RETRY_TICKS = 5  # an ACK not back within this many ticks: the request goes again
+_TRIES = 3
+_SET_SPEED_FMT = M.FORMATS[M.SET_SPEED]
+_HEARTBEAT_FMT = M.FORMATS[M.HEARTBEAT]
+
+# request outcomes
+PENDING = 0
+ACKED = 1
+REFUSED = 2
+TIMED_OUT = 3
+
+
+class SlaveLink:
+    def __init__(self, uart, clock, on_telemetry):
+        self.uart = uart
+        self.clock = clock
+        self._on_telemetry = on_telemetry  # f(count_l, count_r): the odometry's update
+        self.tx = M.Encoder()
+        self.parser = frame.Parser(self._on_frame, M.SCHEMAS, M.SIZES)
+        self._one = bytearray(1)
+        self._readinto = uart.readinto
+        # the slave as last heard
+        self.mode = -1  # -1: nothing heard yet
+        self.flags = 0
+        self.t_ms = 0  # the slave's clock in its last telemetry (ms since its boot)
+        self.setpoint = [0.0, 0.0]  # rad/s
+        self.speed = [0.0, 0.0]  # rad/s, measured by the slave
+        self.duty = [0, 0]
+        self.count = [0, 0]
+        self.last_err = 0
+        self.error_code = 0  # last ERROR frame's code
+        self.config = None  # the slave's CONFIG values once asked
+        self.heard_ms = clock.ticks_ms()  # last valid telemetry
+        self.telemetry = 0
+        self.telemetry_gaps = 0  # telemetry frames missing by their sequence numbers
+        self.reboots = 0  # the slave's clock went backwards: it restarted
+        self._seq = -1
+        # the request in flight
+        self._req_id = 0  # 0: none
+        self._req_vals = (0,)
+        self._req_seq = -1
+        self._req_wait = 0
+        self._req_tries = 0
+        self._req_id_was = 0
+        self.req_state = ACKED
+        self.req_result = M.OK
+        self.ack_timeouts = 0
+        self.refusals = 0
+
+    # receiving ------------------------------------------------------------------------------------------------
+
+    def receive(self):
+        """Handle what the UART holds, up to _RX_BYTES_PER_PASS bytes. Returns the bytes read."""
+        return self.parser.pump(self._readinto, self._one, _RX_BYTES_PER_PASS)
+
+    def _on_frame(self, msg_id, seq, flags, body, n):
+        if msg_id == M.TELEMETRY:  # 50 Hz: read in place, no tuple (the payload starts at body[4])
+            if self._seq >= 0:
+                self.telemetry_gaps += (seq - self._seq - 1) & 0xFF
+            self._seq = seq
+            t_ms = M.u16(body, 4) | (M.u16(body, 6) << 16)  # masked to 30 bits by the slave: a small int
+            if t_ms < self.t_ms:
+                self.reboots += 1
+            self.t_ms = t_ms
+            sp = self.setpoint
+            sp[0] = M.i16(body, 8) * 0.01
+            sp[1] = M.i16(body, 10) * 0.01
+            w = self.speed
+            w[0] = M.i16(body, 12) * 0.01
+            w[1] = M.i16(body, 14) * 0.01
+            c_l = M.u16(body, 16) | (M.i16(body, 18) << 16)
+            c_r = M.u16(body, 20) | (M.i16(body, 22) << 16)
+            c = self.count
+            c[0] = c_l
+            c[1] = c_r
+            d = self.duty
+            d[0] = M.i16(body, 24)
+            d[1] = M.i16(body, 26)
+            self.mode = body[28]
+            self.flags = body[29]
+            self.heard_ms = self.clock.ticks_ms()
+            self.telemetry += 1
+            self._on_telemetry(c_l, c_r)
+        elif msg_id == M.ACK:
+            if self._req_id and body[4] == self._req_id and body[5] == self._req_seq:
+                self._req_id_was = self._req_id
+                self._req_id = 0
+                result = body[6]
+                self.req_result = result
+                self.req_state = ACKED if result == M.OK else REFUSED
+                if result != M.OK:
+                    self.refusals += 1
+                elif self._req_id_was == M.SET_MODE:
+                    self.mode = self._req_vals[0]  # the slave is in it now; its next telemetry will say so
+        elif msg_id == M.HEARTBEAT:
+            self.mode = body[8]
+            self.last_err = body[10]
+        elif msg_id == M.CONFIG:
+            self.config = M.unpack(msg_id, body)
+            if self._req_id == M.GET_CONFIG:
+                self._req_id = 0
+                self.req_state = ACKED
+                self.req_result = M.OK
+        elif msg_id == M.ERROR:
+            self.error_code = body[4]
+
+    def age_ms(self):
+        """ms since the last valid telemetry."""
+        return self.clock.ticks_diff(self.clock.ticks_ms(), self.heard_ms)
+
+    # sending (from the tick pass) -----------------------------------------------------------------------------
+
+    def request(self, msg_id, values):
+        """Send msg_id with an ACK asked for (GET_CONFIG: answered by CONFIG) at the next flush; replaces any
+        request still in flight."""
+        self._req_id = msg_id
+        self._req_vals = values
+        self._req_tries = 0
+        self._req_wait = 0
+        self.req_state = PENDING
+
+    def busy(self):
+        return self._req_id != 0
+
+    def flush(self):
+        """The request, if one is due (first try, or its ACK is late). Returns True if it sent a frame."""
+        if not self._req_id:
+            return False
+        if self._req_wait > 0:
+            self._req_wait -= 1
+            return False
+        if self._req_tries >= _TRIES:
+            self._req_id = 0
+            self.req_state = TIMED_OUT
+            self.ack_timeouts += 1
+            return False
+        self._req_tries += 1
+        self._req_wait = _RETRY_TICKS
+        self._req_seq = self.tx.seq
+        self.uart.write(self.tx.encode(self._req_id, self._req_vals, frame.FLAG_ACK_REQ))
+        return True
+
+    def send_speed(self, left_crad, right_crad, ttl_ms):
+        tx = self.tx
+        struct.pack_into(_SET_SPEED_FMT, tx.payload, 0, left_crad, right_crad, ttl_ms)
+        self.uart.write(tx.finish(M.SET_SPEED))
+
+    def send_heartbeat(self, uptime_ms, mode, status, last_err):
+        tx = self.tx
+        struct.pack_into(_HEARTBEAT_FMT, tx.payload, 0, uptime_ms & 0x3FFFFFFF, mode, status, last_err)
+        self.uart.write(tx.finish(M.HEARTBEAT))

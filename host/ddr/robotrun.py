@@ -1,0 +1,181 @@
+# `ddr sim run point|points|circle|lemniscate|zigzag|path`: the whole robot in the simulator following a goal, and
+# its trace turned into the result JSON (ddr.tracking has the metrics, docs/tracking.md their definitions).
+import math
+
+import numpy as np
+
+from ddr import tracking
+from ddr.errors import DdrError
+
+SCENARIOS = ("point", "points", "circle", "lemniscate", "zigzag", "path")
+CONTROLLERS = ("p", "pd", "pursuit", "kanayama")
+# Defaults: a point 1 m ahead; a 1 m square of points; a circle of 0.5 m; a lemniscate of Gerono with a = 0.6 m, where
+# the outer wheel saturates 10-30 % of the time at the profile the wheel bound allows (docs/tracking.md); a zig-zag
+# of 4 legs of 0.5 m with 90-degree corners (reference/control.md's benchmark B11).
+DEFAULT_POINT = (1.0, 0.0)
+SQUARE = ((1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0))
+CIRCLE_R = 0.5
+LEMNISCATE_A = 0.6
+ZIGZAG = {"legs": 4, "leg_m": 0.5, "corner_deg": 90.0}
+BOOT_S = 3.0  # the master is given this long to find the slave and arm it
+
+
+class Setup:
+    """What a run is: the goal to plan and the reference the metrics measure against."""
+
+    def __init__(self, scenario, goal=None, waypoints=None, speeds=None, corner_deg=None, through=False,
+                 radius=None, size=None):
+        self.scenario = scenario
+        self.goal = goal
+        self.waypoints = waypoints
+        self.speeds = speeds
+        self.corner_deg = corner_deg
+        self.through = through
+        self.radius = radius
+        self.size = size
+
+
+def _plan(node, setup, pose):
+    """(master goal, reference dict) for a scenario from the robot's pose."""
+    from master import paths
+
+    planner = node.planner
+    sc = setup.scenario
+    x0, y0, th0 = pose
+    if sc == "point":
+        g = setup.goal if setup.goal is not None else DEFAULT_POINT
+        heading = g[2] if len(g) > 2 else None
+        goal = planner.point(pose, g[0], g[1], heading)
+        ref = {"kind": "point", "xy": np.array([[x0, y0], [g[0], g[1]]]), "corners": [], "goal": tuple(g)}
+    elif sc == "points":
+        pts = setup.waypoints if setup.waypoints is not None else np.array(SQUARE)
+        goal = planner.points(pose, list(pts[:, 0]), list(pts[:, 1]), stop=not setup.through)
+        xy = np.vstack([[x0, y0], pts])
+        ref = {"kind": "path", "xy": xy, "corners": list(range(1, len(xy) - 1)), "goal": tuple(pts[-1])}
+    elif sc in ("circle", "lemniscate"):
+        if sc == "circle":
+            path = paths.circle(setup.radius or CIRCLE_R, x0, y0, th0)
+        else:
+            path = paths.lemniscate(setup.size or LEMNISCATE_A, x0, y0, th0)
+        goal = planner.curve(pose, path, sc)
+        xy = np.column_stack([np.array(path.x, dtype=float), np.array(path.y, dtype=float)])
+        ref = {"kind": "path", "xy": xy, "corners": [], "goal": tuple(xy[-1])}
+    elif sc == "zigzag":
+        zz = dict(ZIGZAG)
+        if setup.corner_deg is not None:
+            zz["corner_deg"] = setup.corner_deg
+        xs, ys = paths.zigzag_points(zz["legs"], zz["leg_m"], zz["corner_deg"], x0, y0, th0)
+        goal = planner.path(pose, xs, ys, kind="zigzag", corners="round" if setup.through else "stop")
+        xy = np.column_stack([xs, ys])
+        ref = {"kind": "path", "xy": xy, "corners": list(range(1, len(xy) - 1)), "goal": tuple(xy[-1])}
+    else:  # path: a waypoint file, laid out from the robot's start
+        xy = setup.waypoints
+        sp = list(setup.speeds) if setup.speeds is not None else None
+        goal = planner.path(pose, list(xy[:, 0]), list(xy[:, 1]), sp, kind="path",
+                            corners="round" if setup.through else "stop")
+        turns = tracking.turn_angles(xy) if len(xy) > 2 else np.zeros(0)
+        ref = {"kind": "path", "xy": xy, "corners": [i + 1 for i, a in enumerate(turns) if abs(a) > math.radians(30)],
+               "goal": tuple(xy[-1])}
+    ref["start"] = pose
+    return goal, ref
+
+
+def run(setup, awc="static", controller=None, seed=0, slave_config=None, master_config=None, motors=None,
+        geometry=None, cpu="central", cpu_factor=1.0, uart_faults=None, timeout_s=None):
+    """Returns (result dict, trace, reference)."""
+    from master import node as node_mod
+    from sim.robot_sim import RobotSim, true_geometry
+    from sim.slave_sim import Starved
+
+    scfg = dict(slave_config or {})
+    scfg["awc"] = awc
+    mcfg = dict(master_config or {})
+    if controller is not None:
+        mcfg["controller"] = controller
+    pose = (0.0, 0.0, 0.0)
+    if setup.scenario == "path" and setup.waypoints is not None:
+        xy = setup.waypoints
+        pose = (float(xy[0, 0]), float(xy[0, 1]), math.atan2(xy[1, 1] - xy[0, 1], xy[1, 0] - xy[0, 0]))
+    elif setup.scenario == "zigzag":
+        pose = (0.0, 0.0, 0.0)
+    try:
+        sim = RobotSim(slave_config=scfg, master_config=mcfg, motors=motors, geometry=geometry, seed=seed, cpu=cpu,
+                       cpu_factor=cpu_factor, uart_faults=uart_faults, pose=pose)
+    except ValueError as exc:
+        raise DdrError("bad setting: %s" % exc) from None
+    node = sim.node
+    try:
+        sim.run(BOOT_S, until=lambda s: s.node.mode == node_mod.IDLE)
+        if node.mode != node_mod.IDLE:
+            raise DdrError("the simulated master did not find the slave (mode %s, fault %s)" % (
+                node_mod.MODE_NAMES[node.mode], node_mod.FAULT_NAMES[node.fault]))
+        node.arm()
+        sim.run(1.0, until=lambda s: s.node.mode == node_mod.ARMED)
+        if node.mode != node_mod.ARMED:
+            raise DdrError("the simulated slave did not arm (fault %s)" % node_mod.FAULT_NAMES[node.fault])
+        try:
+            goal, ref = _plan(node, setup, node.pose())
+        except ValueError as exc:
+            raise DdrError("bad goal: %s" % exc) from None
+        node.go(goal)
+        r_l, r_r, sep = true_geometry(geometry)
+        geo = {"wheel_radius_m": min(r_l, r_r), "wheel_separation_m": sep}
+        w_max = node.w_max
+        bound = _bound(ref, geo, w_max)
+        limit = timeout_s if timeout_s is not None else 4.0 * bound + 5.0
+        sim.master.cpu_reset()
+        sim.slave.cpu_reset()
+        trace = sim.run(limit, until=lambda s: s.node.goal is None)
+        reached = node.goal is None and node.mode == node_mod.ARMED
+        mrep = sim.master.cpu_report()
+        srep = sim.slave.cpu_report()
+        sim.run(0.3, trace=trace)  # the robot at rest after the goal: the final error is measured there
+    except Starved as exc:
+        raise DdrError(str(exc)) from None
+    try:
+        result = tracking.summary(trace, ref, geo, w_max)
+    except ValueError as exc:
+        raise DdrError("no metrics: %s" % exc) from None
+    lost = sim.slave.counts_lost()
+    result.update({
+        "scenario": setup.scenario,
+        "awc": awc,
+        "controller": node.follower.name,
+        "reached": bool(reached),
+        "master_mode": node_mod.MODE_NAMES[node.mode],
+        "master_fault": node_mod.FAULT_NAMES[node.fault],
+        "counts_lost": int(sum(lost)),
+        "w_max_rad_s": w_max,
+        "master_cpu_percent": round(mrep["load_percent"], 1),
+        "slave_cpu_percent": round(srep["load_percent"], 1),
+        "slave_tick_overruns": sim.slave.loop.overruns,
+        "telemetry_gaps": node.link.telemetry_gaps,
+        "seed": seed,
+    })
+    order = ["scenario", "awc", "controller", "duration_s", "time_lower_bound_s", "time_ratio", "rms_error_m",
+             "max_error_m", "final_error_m", "corner_overshoot_m", "saturated_fraction", "odometry_error_m"]
+    out = {k: result[k] for k in order if k in result}
+    out.update({k: v for k, v in result.items() if k not in out})
+    return _rounded(out), trace, ref
+
+
+def _bound(ref, geo, w_max):
+    r, sep = geo["wheel_radius_m"], geo["wheel_separation_m"]
+    st = ref["start"]
+    if ref["kind"] == "point":
+        g = ref["goal"]
+        return tracking.time_lower_bound_point(st[:2], st[2], g[:2], r, sep, w_max, g[2] if len(g) > 2 else None)
+    return tracking.time_lower_bound_path(ref["xy"], r, sep, w_max, st[2])
+
+
+def _rounded(d):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, (float, np.floating)):
+            v = float(v)
+            out[k] = v if not math.isfinite(v) else round(v, 6)
+        elif isinstance(v, np.integer):
+            out[k] = int(v)
+        else:
+            out[k] = v
+    return out

@@ -1,0 +1,104 @@
+# The simulated master board: its firmware (master.node, unchanged) on a simulated clock, UART and one CPU.
+#
+# The master has no encoders, so its CPU carries only its main loop: each pass costs its calibrated board time
+# (sim/cpu.py, the master_* paths of sim/cpu_costs.json): the tick (the position loop for the controller in use, or
+# the loop idling), each byte read, each frame handled, each frame written. Passes with nothing to do (no byte
+# waiting, the tick not due) are fast-forwarded, never beyond `horizon` (what is known of the line from the slave).
+import math
+
+from common import messages as M
+from master.node import RUNNING, MasterNode
+from sim.cpu import CpuAccount, board_costs
+from sim.hal import SimClock
+from sim.uart import SimUart
+
+START_TICKS = (1 << 30) - 2_000_000  # its own clock, 1 s away from the slave's: they never share a phase
+_RX_PATH = {M.TELEMETRY: "master_rx_TELEMETRY", M.HEARTBEAT: "master_rx_HEARTBEAT", M.ACK: "master_rx_ACK"}
+_TX_PATH = {M.SET_SPEED: "master_tx_SET_SPEED", M.HEARTBEAT: "master_tx_HEARTBEAT"}
+
+
+class MasterSim:
+    def __init__(self, rx_line, tx_line, config=None, cpu="central", cpu_factor=1.0, start_ticks_us=START_TICKS,
+                 exact_passes=False):
+        """rx_line: the slave's line to the master; tx_line: the master's to the slave (sim.uart.UartLine)."""
+        self.clock = SimClock(start_ticks_us)
+        self.rx = rx_line
+        self.uart = SimUart(self.clock, rx_line, tx_line)
+        self.config = dict(config or {})
+        self.node = MasterNode(self.uart, self.clock, self.config)
+        self.costs = board_costs(cpu, cpu_factor)
+        self.cpu = CpuAccount(self.costs)
+        self.exact_passes = exact_passes
+        self.t_us = 0.0
+        self.last_tick_us = 0.0
+        self._frames = []
+        parser = self.node.link.parser
+        handle = parser.on_frame
+
+        def counted(msg_id, seq, flags, body, n):
+            self._frames.append(msg_id)
+            handle(msg_id, seq, flags, body, n)
+
+        parser.on_frame = counted
+
+    def next_due_us(self):
+        return float(self.clock.to_sim_us(self.node.next_due()))
+
+    def run_until(self, t_us, horizon_us=float("inf")):
+        """Passes until the next would start at or after t_us (at least one). Returns the ticks run."""
+        ticks = 0
+        while True:
+            if self._pass(horizon_us):
+                ticks += 1
+            if self.t_us >= t_us:
+                return ticks
+
+    def _pass(self, horizon):
+        t = self.t_us
+        due = self.next_due_us()
+        cpu = self.cpu
+        if t < due and not self.exact_passes:
+            arrive = self.rx.next_arrival()
+            until = min(due, arrive, horizon)
+            if until > t:
+                per = self.costs["master_pass_idle"]
+                k = max(1, math.ceil((until - t) / per - 1e-9))
+                cpu.passes += k
+                self.t_us = t + k * per
+                return False
+        self.clock.advance_to(max(self.clock.now_us, math.ceil(t)))
+        uart = self.uart
+        uart.reads = uart.bytes_in = 0
+        uart.writes.clear()
+        self._frames.clear()
+        node = self.node
+        ticked = node.poll()
+        cpu.passes += 1
+        cpu.polled += 1
+        c = cpu.charge
+        if ticked:
+            work = c("master_tick_" + node.follower.name if node.mode == RUNNING else "master_tick_idle")
+        else:
+            work = self.costs["master_pass_idle"]
+        if uart.bytes_in:
+            work += c("rx_byte", uart.bytes_in)
+        for msg_id in self._frames:
+            work += c(_RX_PATH.get(msg_id, "master_rx_ACK"))
+        for msg_id in uart.writes:
+            work += c(_TX_PATH.get(msg_id, "tx_ACK"))
+        work += uart.wait_us
+        uart.wait_us = 0.0
+        if ticked:
+            self.last_tick_us = t
+        self.t_us = t + work
+        return ticked
+
+    def cpu_report(self):
+        elapsed = self.t_us - self.cpu.t0
+        main = self.cpu.main_load_us()
+        return {"elapsed_s": elapsed * 1e-6, "load_percent": 100.0 * main / elapsed if elapsed else 0.0,
+                "by_path_percent": {k: 100.0 * v / elapsed for k, v in sorted(self.cpu.main_us.items())}
+                if elapsed else {}, "passes": self.cpu.passes, "polled": self.cpu.polled}
+
+    def cpu_reset(self):
+        self.cpu.reset(self.t_us)
