@@ -26,10 +26,11 @@ DEFAULTS = {
     "kx": 10.0,  # kanayama: 1/s
     "ky": 64.0,  # kanayama: 1/m^2 (critically damped with kth: ky = kth^2 / 4)
     "kth": 16.0,  # kanayama: 1/m
+    "lag_s": 0.04,  # s: the wheel loop's lag, led by a feed-forward of the reference's acceleration
     "k_along": 6.0,  # 1/s: speed per metre the robot is behind its along-track reference
     "k_turn": 12.0,  # 1/s: turn rate per rad of heading error near the end of a turn
     "tol_m": 0.003,  # a stopping end is reached within this (and below 2 cm/s)
-    "corner_radius_m": 0.0,  # 0: stop and turn at a polyline's corners; > 0: round them with arcs of this radius
+    "corner_radius_m": 0.05,  # corners driven through are rounded by arcs of this radius
 }
 
 _RANGES = {  # key: (low, high), inclusive
@@ -50,6 +51,7 @@ _RANGES = {  # key: (low, high), inclusive
     "ky": (0.0, 10000.0),
     "kth": (0.0, 200.0),
     "k_along": (0.0, 50.0),
+    "lag_s": (0.0, 0.3),
     "wheel_decel_rad_s2": (1.0, 5000.0),
     "k_turn": (0.5, 100.0),
     "tol_m": (0.0005, 0.1),

@@ -143,13 +143,14 @@ class Follower:
             vr = up
         if leg.stop and vr < 0.02 and leg.s_ref < p.length:
             vr = 0.02  # the braking curve reaches zero speed only at the end: creep the last micrometres
+        ff = cfg["lag_s"] * (vr - leg.v_ref) / dt  # the wheel loop lags: lead it by its lag times the acceleration
         leg.v_ref = vr
         leg.s_ref += vr * dt
         if leg.s_ref > leg.s + lead:
             leg.s_ref = leg.s + lead
         if leg.stop and leg.s_ref > p.length:
             leg.s_ref = p.length
-        v = vr + cfg["k_along"] * (leg.s_ref - leg.s)
+        v = vr + ff + cfg["k_along"] * (leg.s_ref - leg.s)
         left = p.length - leg.s
         done = False
         if leg.stop:

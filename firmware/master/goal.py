@@ -117,7 +117,7 @@ class Planner:
         at every corner sharper than 30 degrees, "round" to round them by corner_radius, None for the planner's
         choice (round when corner_radius > 0)."""
         if corners is None:
-            corners = "round" if self.corner_radius > 0 else "stop"
+            corners = "stop"
         legs = []
         x0, y0, th0 = pose
         if math.hypot(xs[0] - x0, ys[0] - y0) > 0.01:

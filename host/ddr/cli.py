@@ -112,11 +112,97 @@ def _check_gains(args, cfg):
             from None
 
 
+ROBOT_COLUMNS = ["scenario", "awc", "controller", "duration_s", "time_ratio", "rms_error_m", "max_error_m",
+                 "final_error_m", "corner_overshoot_m", "saturated_fraction", "odometry_error_m"]
+
+
+def _robot_setup(args):
+    from ddr import robotrun
+
+    goal = None
+    if args.goal is not None:
+        try:
+            goal = tuple(float(v) for v in args.goal.split(","))
+        except ValueError:
+            raise DdrError("--goal takes X_M,Y_M or X_M,Y_M,HEADING_RAD, not %r" % args.goal) from None
+        if len(goal) not in (2, 3) or not all(abs(v) < 1e3 for v in goal):
+            raise DdrError("--goal takes X_M,Y_M or X_M,Y_M,HEADING_RAD within 1000 m, not %r" % args.goal)
+        if args.scenario != "point":
+            raise DdrError("--goal is for the point scenario")
+    waypoints = speeds = None
+    if args.file is not None:
+        if args.scenario not in ("path", "points"):
+            raise DdrError("--file is for the path and points scenarios")
+        from ddr.waypoints import load_waypoints
+
+        waypoints, speeds = load_waypoints(args.file)
+        from master import paths
+
+        if len(waypoints) > paths.MAX_POINTS:
+            raise DdrError("%s: %d waypoints, the master holds at most %d" % (args.file, len(waypoints),
+                                                                              paths.MAX_POINTS))
+    elif args.scenario == "path":
+        raise DdrError("the path scenario needs --file WAYPOINTS.csv (columns x_m,y_m and optionally v_m_s)")
+    return robotrun.Setup(args.scenario, goal=goal, waypoints=waypoints, speeds=speeds, corner_deg=args.corner_deg,
+                          through=_through(args), radius=args.radius, size=args.size)
+
+
+def _through(args):
+    if args.corners is None:
+        return args.scenario in ("zigzag", "path")
+    return args.corners == "round"
+
+
+def _robot_run(args, awc, controller):
+    from ddr import models, robotrun
+
+    motors = models.load_model(args.model) if args.model else None
+    cfg = _sim_config(args, models.load_gains(args.gains) if args.gains else None)
+    return robotrun.run(_robot_setup(args), awc, controller, args.seed, cfg, None, motors, cpu=args.cpu,
+                        cpu_factor=args.cpu_factor)
+
+
+def _check_outputs(args):
+    """Refuse unwritable output paths before the run, so a failure never leaves half the outputs behind."""
+    import os
+
+    for path in (getattr(args, "csv", None), getattr(args, "plot", None)):
+        if path:
+            folder = os.path.dirname(os.path.abspath(path))
+            if not os.path.isdir(folder):
+                raise DdrError("cannot write %s: no folder %s" % (path, folder))
+
+
 def cmd_sim_run(args):
-    from ddr import simrun
+    from ddr import robotrun, simrun
 
     from ddr import models
 
+    _check_outputs(args)
+    robot_only = [f for f in ("goal", "file", "controller", "corner_deg", "corners", "radius", "size")
+                  if getattr(args, f) is not None]
+    if args.scenario in robotrun.SCENARIOS:
+        if args.target is not None:
+            raise DdrError("--target is for the velocity-step scenario")
+        result, trace, ref = _robot_run(args, args.awc, args.controller)
+        if args.csv:
+            try:
+                trace.write_csv(args.csv)
+            except OSError as exc:
+                raise DdrError("cannot write %s: %s" % (args.csv, exc.strerror)) from None
+        if args.plot:
+            from ddr import plot
+
+            _plot(plot.tracking_comparison, [(args.awc, result, trace, ref)], args.plot,
+                  "%s, %s, anti-windup %s" % (args.scenario, result["controller"], args.awc))
+        if args.json:
+            print(to_json(result))
+        else:
+            print_table([result], ROBOT_COLUMNS)
+        return 0
+    if robot_only:
+        raise DdrError("--%s is for the robot scenarios (%s)" % (robot_only[0].replace("_", "-"),
+                                                                 ", ".join(robotrun.SCENARIOS)))
     motors = models.load_model(args.model) if args.model else None
     cfg = _sim_config(args, models.load_gains(args.gains) if args.gains else None)
     result, trace = simrun.run(args.scenario, args.awc, args.target, args.seed, cfg, motors, cpu=args.cpu,
@@ -138,25 +224,51 @@ def cmd_sim_run(args):
     return 0
 
 
-def cmd_sim_demo(args):
-    from ddr import plot, simrun
+def cmd_sim_compare(args):
+    from ddr import robotrun
 
-    out = []
-    for name in ("velocity-step", "windup"):
-        runs = []
+    rows = []
+    controllers = [args.controller] if args.controller else list(robotrun.CONTROLLERS)
+    total = len(controllers) * len(AWC_CHOICES)
+    for controller in controllers:
         for awc in AWC_CHOICES:
-            result, trace = simrun.run(name, awc, seed=args.seed)
-            runs.append((awc, result, trace))
-            out.append(result)
-        path = "%s/%s.png" % (args.out, name)
-        _plot(plot.velocity_comparison, runs, path, name + ": no anti-windup, clamping, static AWC")
-        print("wrote " + path, file=sys.stderr)
-    print_table(out, ["scenario", "awc", "overshoot_percent", "settling_s", "iae", "saturated_fraction",
-                      "counts_lost"])
-    none = {r["scenario"]: r["iae"] for r in out if r["awc"] == "none"}
-    for r in out:
-        if r["awc"] == "static":
-            print("%s: static AWC IAE is %.0f %% of no anti-windup" % (r["scenario"], 100 * r["iae"] / none[r["scenario"]]))
+            result, _, _ = _robot_run(args, awc, controller)
+            rows.append(result)
+            _progress(len(rows), total)
+    if args.json:
+        print(to_json(rows))
+    else:
+        print_table(rows, ROBOT_COLUMNS)
+    return 0
+
+
+def cmd_sim_demo(args):
+    """The zig-zag with no anti-windup, clamping and the static AWC side by side: a table, a JSON file, a PNG."""
+    import os
+
+    from ddr import plot, robotrun
+
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise DdrError("--out %s is a file, not a folder" % args.out)
+    try:
+        os.makedirs(args.out, exist_ok=True)
+    except OSError as exc:
+        raise DdrError("cannot make the folder %s: %s" % (args.out, exc.strerror)) from None
+    runs = []
+    rows = []
+    for awc in AWC_CHOICES:
+        result, trace, ref = robotrun.run(robotrun.Setup("zigzag", corner_deg=args.corner_deg, through=True), awc,
+                                          args.controller, args.seed)
+        runs.append((awc, result, trace, ref))
+        rows.append(result)
+        _progress(len(rows), len(AWC_CHOICES))
+    png = os.path.join(args.out, "zigzag.png")
+    _plot(plot.tracking_comparison, runs, png, "zig-zag, %g-degree corners: no anti-windup, clamping, static AWC" % (
+        args.corner_deg))
+    with open(os.path.join(args.out, "zigzag.json"), "w") as f:
+        f.write(to_json(rows) + "\n")
+    print_table(rows, ROBOT_COLUMNS)
+    print("wrote %s and %s" % (png, os.path.join(args.out, "zigzag.json")))
     return 0
 
 
@@ -412,8 +524,21 @@ def build_parser():
     sub = p.add_subparsers(dest="command", required=True)
 
     sim = sub.add_parser("sim", help="run the simulated robot").add_subparsers(dest="sim_command", required=True)
-    run = sim.add_parser("run", help="run one scenario on the simulated slave firmware")
-    run.add_argument("scenario", help="velocity-step or windup")
+    run = sim.add_parser("run", help="run one scenario on the simulated robot (both boards) or slave",
+                         description="Robot scenarios (both boards' firmware, the master following a goal): point, "
+                         "points, circle, lemniscate, zigzag, path. Velocity-loop scenarios (the slave alone): "
+                         "velocity-step, windup. Example: ddr sim run zigzag --awc static --plot zz.png")
+    run.add_argument("scenario", help="point, points, circle, lemniscate, zigzag, path, velocity-step or windup")
+    run.add_argument("--goal", metavar="X_M,Y_M[,HEADING_RAD]", help="point: where to go (default 1,0)")
+    run.add_argument("--file", metavar="WAYPOINTS.csv", help="path / points: waypoints (x_m,y_m[,v_m_s])")
+    run.add_argument("--controller", choices=("p", "pd", "pursuit", "kanayama"),
+                     help="master's path follower (default: the master's, pursuit)")
+    run.add_argument("--corner-deg", type=POSITIVE, help="zigzag: turn at each corner, degrees (default 90)")
+    run.add_argument("--corners", choices=("stop", "round"), help="points / zigzag / path: stop and turn in place "
+                     "at each corner, or round it (the master's corner_radius_m, 5 cm) and drive through "
+                     "(default: stop for points, round for zigzag and path)")
+    run.add_argument("--radius", type=POSITIVE, help="circle radius, m (default 0.5)")
+    run.add_argument("--size", type=POSITIVE, help="lemniscate size a, m (default 0.3)")
     run.add_argument("--target", type=FINITE, help="velocity-step target, rad/s (default 45)")
     run.add_argument("--awc", choices=AWC_CHOICES, default="static", help="anti-windup (default static)")
     run.add_argument("--decode", type=int, choices=(1, 2, 4), help="encoder decode mode (default: firmware's)")
@@ -436,10 +561,30 @@ def build_parser():
     run.add_argument("--plot", metavar="PNG", help="write a plot")
     run.set_defaults(func=cmd_sim_run)
 
-    demo = sim.add_parser("demo", help="velocity step and windup, with none/clamp/static side by side")
-    demo.add_argument("--out", default=".", help="folder for the PNG plots")
-    demo.add_argument("--seed", type=SEED, default=0)
+    demo = sim.add_parser("demo", help="the zig-zag with no AWC, clamping and static AWC side by side",
+                          description="The default simulated demo (make sim): both boards follow a zig-zag with each "
+                          "anti-windup variant; prints the metrics and writes OUT/zigzag.png and OUT/zigzag.json.")
+    demo.add_argument("--out", default=".", help="folder for zigzag.png and zigzag.json (made if missing)")
+    demo.add_argument("--corner-deg", type=POSITIVE, default=90.0, help="turn at each corner, degrees (default 90)")
+    demo.add_argument("--controller", choices=("p", "pd", "pursuit", "kanayama"), help="path follower")
+    demo.add_argument("--seed", type=SEED, default=0, help="simulation seed (default 0)")
     demo.set_defaults(func=cmd_sim_demo)
+
+    cmp_ = sim.add_parser("compare", help="a robot scenario with every AWC variant and controller, one table",
+                          description="Runs SCENARIO with no AWC, clamping and static AWC under each path follower "
+                          "(or the one --controller names). Example: ddr sim compare lemniscate")
+    cmp_.add_argument("scenario", choices=("point", "points", "circle", "lemniscate", "zigzag", "path"))
+    for a, kw in (("--goal", {"metavar": "X_M,Y_M[,HEADING_RAD]"}), ("--file", {"metavar": "WAYPOINTS.csv"}),
+                  ("--corner-deg", {"type": POSITIVE}), ("--radius", {"type": POSITIVE}),
+                  ("--size", {"type": POSITIVE})):
+        cmp_.add_argument(a, help="as for sim run", **kw)
+    cmp_.add_argument("--corners", choices=("stop", "round"), help="as for sim run")
+    cmp_.add_argument("--controller", choices=("p", "pd", "pursuit", "kanayama"), help="only this follower")
+    cmp_.add_argument("--seed", type=SEED, default=0)
+    cmp_.add_argument("--json", action="store_true", help="print a JSON list")
+    cmp_.set_defaults(func=cmd_sim_compare, cpu="central", cpu_factor=1.0, model=None, gains=None, decode=None,
+                      estimator=None, ma_window=None, pll_bandwidth=None, loop_hz=None, no_hint=False, kp=None,
+                      ki=None, awc_gain=None)
 
     enc = sim.add_parser("encoders", help="counts lost per decode mode and speed under the IRQ model")
     enc.add_argument("--duration", type=POSITIVE, default=2.0, help="seconds per speed (default 2)")

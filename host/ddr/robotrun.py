@@ -9,13 +9,13 @@ from ddr.errors import DdrError
 
 SCENARIOS = ("point", "points", "circle", "lemniscate", "zigzag", "path")
 CONTROLLERS = ("p", "pd", "pursuit", "kanayama")
-# Defaults: a point 1 m ahead; a 1 m square of points; a circle of 0.5 m; a lemniscate of Gerono with a = 0.6 m, where
-# the outer wheel saturates 10-30 % of the time at the profile the wheel bound allows (docs/tracking.md); a zig-zag
-# of 4 legs of 0.5 m with 90-degree corners (reference/control.md's benchmark B11).
+# Defaults: a point 1 m ahead; a 1 m square of points; a circle of 0.5 m; a lemniscate of Gerono with a = 0.3 m, where
+# a wheel saturates about 10 % of the time at the profile the wheel bound allows (docs/tracking.md); a zig-zag of 4
+# legs of 0.5 m with 90-degree corners (reference/control.md's benchmark B11).
 DEFAULT_POINT = (1.0, 0.0)
 SQUARE = ((1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0))
 CIRCLE_R = 0.5
-LEMNISCATE_A = 0.6
+LEMNISCATE_A = 0.3
 ZIGZAG = {"legs": 4, "leg_m": 0.5, "corner_deg": 90.0}
 BOOT_S = 3.0  # the master is given this long to find the slave and arm it
 
