@@ -107,6 +107,8 @@ class UartLine:
         moves them: when the FIFO holds `fifo` bytes, or once the line has been idle for 2 byte times."""
         wire = self._wire
         fifo = self._fifo
+        if not fifo and (not wire or wire[0][0] > t_us):
+            return  # nothing has arrived since the last call
         while wire and wire[0][0] <= t_us:
             a, b = wire.popleft()
             if not self.connected:
@@ -179,6 +181,10 @@ class SimUart:
         now = self.clock.now_us
         line = self.rx
         line.deliver(now)
+        if nbytes == 1 and line._rx:  # the firmware's byte-at-a-time read of a waiting byte: no wait, no scan
+            buf[0] = line._rx.pop(0)
+            self.bytes_in += 1
+            return 1
         want = len(buf) if nbytes is None else min(nbytes, len(buf))
         if want <= 0 or not line.waiting():
             return None

@@ -186,7 +186,8 @@ class MasterNode:
         if self._estop > 0:
             self._estop -= 1
             link.uart.write(link.tx.encode(M.ESTOP, (0,)))
-        elif not link.flush() and link.mode == M.ARMED and (self.mode == ARMED or self.mode == RUNNING):
+        elif not link.flush() and link.mode == M.ARMED and self.mode != IDLE and self.mode != BOOT:
+            # zeros in FAULT: the slave may still hear us even if we no longer hear it
             link.send_speed(int(w[0] * 100.0), int(w[1] * 100.0), self.cfg["ttl_ms"])
         if self.ticks % _HEARTBEAT_TICKS == 0:
             link.send_heartbeat(clock.ticks_diff(clock.ticks_ms(), self._t0), self.mode, self.fault, 0)

@@ -70,11 +70,47 @@ def test_user_errors_are_one_line(capsys, argv, words):
     assert "\n" not in err
 
 
-def test_demo_writes_both_plots_and_the_table(tmp_path, capsys):
-    assert main(["sim", "demo", "--out", str(tmp_path)]) == 0
+def test_demo_is_the_zigzag_with_every_awc_variant(tmp_path, capsys):
+    out_dir = tmp_path / "new" / "folder"  # made if missing
+    assert main(["sim", "demo", "--out", str(out_dir)]) == 0
     out = capsys.readouterr().out
-    assert (tmp_path / "velocity-step.png").exists() and (tmp_path / "windup.png").exists()
-    assert out.count("static") >= 2 and "IAE is" in out
+    assert (out_dir / "zigzag.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = json.loads((out_dir / "zigzag.json").read_text())
+    assert [r["awc"] for r in rows] == ["none", "clamp", "static"]
+    assert all(r["scenario"] == "zigzag" and r["reached"] and r["counts_lost"] == 0 for r in rows)
+    assert out.count("zigzag") >= 3
+
+
+def test_robot_run_json_has_the_contract_keys(capsys):
+    r = run_json(capsys, "sim", "run", "point", "--goal", "0.6,0.3", "--json")
+    need = {"scenario", "awc", "duration_s", "rms_error_m", "max_error_m", "time_lower_bound_s", "counts_lost",
+            "saturated_fraction", "final_error_m", "corner_overshoot_m", "time_ratio", "odometry_error_m"}
+    assert need <= set(r) and r["reached"] and r["final_error_m"] < 0.01
+
+
+def test_robot_csv_has_the_pose_columns(tmp_path, capsys):
+    path = tmp_path / "zz.csv"
+    assert main(["sim", "run", "zigzag", "--corner-deg", "120", "--csv", str(path)]) == 0
+    header = path.read_text().splitlines()[0].split(",")
+    for c in ("t_s", "setpoint_l", "omega_l", "duty_r", "count_r", "x_m", "y_m", "theta_rad", "x_odom_m",
+              "y_odom_m", "theta_odom_rad"):
+        assert c in header
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["sim", "run", "point", "--goal", "1,x"], "--goal takes"),
+    (["sim", "run", "point", "--goal", "1,2,3,4"], "--goal takes"),
+    (["sim", "run", "path"], "needs --file"),
+    (["sim", "run", "path", "--file", "/nonexistent/w.csv"], "w.csv"),
+    (["sim", "run", "circle", "--goal", "1,0"], "point scenario"),
+    (["sim", "run", "velocity-step", "--controller", "pd"], "robot scenarios"),
+    (["sim", "run", "point", "--target", "3"], "velocity-step"),
+    (["sim", "run", "point", "--plot", "/nonexistent/dir/x.png"], "no folder"),
+])
+def test_robot_run_bad_input_is_one_line(capsys, argv, words):
+    assert main(argv) != 0
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1
 
 
 def test_encoder_budget_picks_x1(capsys):
