@@ -4,8 +4,11 @@
 # example robot of reference/control.md section 5). w_max is the slave's rated top speed (slave/node.py: 40 rad/s,
 # below the placeholder motor's 50 rad/s bound): the position loop never asks for more than the slave can count.
 # wheel_accel is the acceleration budget of the speed profiles: the placeholder motor at full duty accelerates at
-# (K (1023 - dead-zone) - w) / tau = 520 rad/s^2 from rest and 120 rad/s^2 at 40 rad/s; 300 leaves the PI room
-# at every speed but the top few rad/s. docs/tracking.md has the tuning behind every gain.
+# (K (1023 - dead-zone) - w) / tau = 520 rad/s^2 from rest and 120 rad/s^2 at 40 rad/s, so 500 asks for all it
+# has: the PI saturates on every start (which is where the anti-windup earns its keep) and the robot gets as close
+# to the time bound as the motors allow. Braking uses 450 (reversed duty brakes harder than it accelerates, but
+# the loop lags). The gains and lags were chosen by a grid search on the point, zig-zag and lemniscate runs;
+# docs/tracking.md has the search and the numbers.
 
 DEFAULTS = {
     "wheel_radius_l_m": 0.035,
@@ -13,11 +16,11 @@ DEFAULTS = {
     "wheel_separation_m": 0.20,
     "encoder_lines": 390,  # lines per channel: counts per wheel turn = lines x the slave's decode mode
     "w_max_rad_s": 40.0,  # wheel-speed bound for every command
-    "wheel_accel_rad_s2": 300.0,  # speed profiles' acceleration budget, per wheel
+    "wheel_accel_rad_s2": 500.0,  # speed profiles' acceleration budget, per wheel
     "wheel_decel_rad_s2": 450.0,  # and their braking budget (reversed duty brakes harder: 920 rad/s^2 from 40 rad/s)
     "loop_hz": 50,  # position loop and SET_SPEED rate
     "ttl_ms": 100,  # each SET_SPEED holds this long: a master that stops sending stops the robot within it
-    "latency_s": 0.05,  # telemetry age + the tick + the wheel loop's response: controllers act on the pose predicted this far ahead
+    "latency_s": 0.035,  # telemetry age + the tick + the wheel loop's response: controllers act on the pose predicted this far ahead
     "controller": "pursuit",  # p, pd, pursuit or kanayama (master/follow.py)
     "lookahead_m": 0.08,  # carrot / look-ahead distance at rest
     "lookahead_time_s": 0.08,  # look-ahead grows by speed x this
@@ -26,10 +29,10 @@ DEFAULTS = {
     "kx": 10.0,  # kanayama: 1/s
     "ky": 64.0,  # kanayama: 1/m^2 (critically damped with kth: ky = kth^2 / 4)
     "kth": 16.0,  # kanayama: 1/m
-    "lag_s": 0.04,  # s: the wheel loop's lag, led by a feed-forward of the reference's acceleration
-    "k_along": 6.0,  # 1/s: speed per metre the robot is behind its along-track reference
+    "lag_s": 0.02,  # s: the wheel loop's lag, led by a feed-forward of the reference's acceleration
+    "k_along": 10.0,  # 1/s: speed per metre the robot is behind its along-track reference
     "k_turn": 12.0,  # 1/s: turn rate per rad of heading error near the end of a turn
-    "tol_m": 0.003,  # a stopping end is reached within this (and below 2 cm/s)
+    "tol_m": 0.005,  # a stopping end is reached within this (and below 2 cm/s)
     "corner_radius_m": 0.05,  # corners driven through are rounded by arcs of this radius
 }
 

@@ -148,6 +148,8 @@ class Follower:
         leg.s_ref += vr * dt
         if leg.s_ref > leg.s + lead:
             leg.s_ref = leg.s + lead
+        if leg.s_ref < leg.s < p.length:
+            leg.s_ref = leg.s  # ahead of the reference mid-path (a corner cut short): it catches up, never pulls back
         if leg.stop and leg.s_ref > p.length:
             leg.s_ref = p.length
         v = vr + ff + cfg["k_along"] * (leg.s_ref - leg.s)
