@@ -28,6 +28,27 @@ def sim_realtime_factor(seconds=SIM_SECONDS):
     return best, sim.irq.offered / seconds
 
 
+def robot_realtime_factor(seconds=SIM_SECONDS):
+    """Simulated seconds per wall second of the whole robot: both boards' firmware, each on its CPU model, the
+    UART both ways, edge-level encoders through the IRQ model, the master following circles at the wheel bound."""
+    from master import node as node_mod
+    from master import paths
+    from sim.robot_sim import RobotSim
+
+    best = 0.0
+    for _ in range(3):
+        sim = RobotSim()
+        sim.run(3.0, until=lambda s: s.node.mode == node_mod.IDLE)
+        sim.node.arm()
+        sim.run(1.0, until=lambda s: s.node.mode == node_mod.ARMED)
+        sim.node.go(sim.node.planner.curve(sim.node.pose(), paths.circle(0.5, laps=10.0), "circle"))
+        t0 = time.perf_counter()
+        sim.run(seconds)
+        wall = time.perf_counter() - t0
+        best = max(best, seconds / wall)
+    return best
+
+
 def micropython():
     here = Path(sys.executable).parent / "micropython"
     path = str(here) if here.exists() else shutil.which("micropython")
@@ -101,6 +122,7 @@ def run_all(progress=None):
     from slave import config
 
     rtf, irq_rate = sim_realtime_factor()
+    robot_rtf = robot_realtime_factor()
     if progress:
         progress(1, 4)
     costs = handler_costs()
@@ -117,6 +139,7 @@ def run_all(progress=None):
     mode = config.DEFAULTS["decode"]
     result = {
         "sim_realtime_factor": round(rtf, 1),
+        "robot_sim_realtime_factor": round(robot_rtf, 1),
         "sim_irq_edges_per_s": round(irq_rate),
         "encoder_handler_cost_ratio": costs[(mode, "channels")][2],
         "encoder_handler_cost_ratio_hinted": costs[(mode, "hinted")][2],

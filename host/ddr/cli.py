@@ -158,7 +158,8 @@ def _robot_run(args, awc, controller):
 
     motors = models.load_model(args.model) if args.model else None
     cfg = _sim_config(args, models.load_gains(args.gains) if args.gains else None)
-    return robotrun.run(_robot_setup(args), awc, controller, args.seed, cfg, None, motors, cpu=args.cpu,
+    mcfg = {"w_max_rad_s": args.w_max} if args.w_max is not None else None
+    return robotrun.run(_robot_setup(args), awc, controller, args.seed, cfg, mcfg, motors, cpu=args.cpu,
                         cpu_factor=args.cpu_factor)
 
 
@@ -179,7 +180,7 @@ def cmd_sim_run(args):
     from ddr import models
 
     _check_outputs(args)
-    robot_only = [f for f in ("goal", "file", "controller", "corner_deg", "corners", "radius", "size")
+    robot_only = [f for f in ("goal", "file", "controller", "corner_deg", "corners", "radius", "size", "w_max")
                   if getattr(args, f) is not None]
     if args.scenario in robotrun.SCENARIOS:
         if args.target is not None:
@@ -539,6 +540,9 @@ def build_parser():
                      "(default: stop for points, round for zigzag and path)")
     run.add_argument("--radius", type=POSITIVE, help="circle radius, m (default 0.5)")
     run.add_argument("--size", type=POSITIVE, help="lemniscate size a, m (default 0.3)")
+    run.add_argument("--w-max", type=POSITIVE, help="robot scenarios: the master's wheel-speed bound, rad/s (default: "
+                     "the slave's rated 40, or what the motor model reaches at full duty where lower; above that "
+                     "the position loop asks for more than the wheels give, the anti-windup's regime)")
     run.add_argument("--target", type=FINITE, help="velocity-step target, rad/s (default 45)")
     run.add_argument("--awc", choices=AWC_CHOICES, default="static", help="anti-windup (default static)")
     run.add_argument("--decode", type=int, choices=(1, 2, 4), help="encoder decode mode (default: firmware's)")
@@ -579,10 +583,12 @@ def build_parser():
                   ("--size", {"type": POSITIVE})):
         cmp_.add_argument(a, help="as for sim run", **kw)
     cmp_.add_argument("--corners", choices=("stop", "round"), help="as for sim run")
+    cmp_.add_argument("--w-max", type=POSITIVE, help="as for sim run")
+    cmp_.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (from ddr sysid)")
     cmp_.add_argument("--controller", choices=("p", "pd", "pursuit", "kanayama"), help="only this follower")
     cmp_.add_argument("--seed", type=SEED, default=0)
     cmp_.add_argument("--json", action="store_true", help="print a JSON list")
-    cmp_.set_defaults(func=cmd_sim_compare, cpu="central", cpu_factor=1.0, model=None, gains=None, decode=None,
+    cmp_.set_defaults(func=cmd_sim_compare, cpu="central", cpu_factor=1.0, gains=None, decode=None,
                       estimator=None, ma_window=None, pll_bandwidth=None, loop_hz=None, no_hint=False, kp=None,
                       ki=None, awc_gain=None)
 

@@ -90,6 +90,8 @@ def run(setup, awc="static", controller=None, seed=0, slave_config=None, master_
     scfg = dict(slave_config or {})
     scfg["awc"] = awc
     mcfg = dict(master_config or {})
+    if "w_max_rad_s" not in mcfg:
+        mcfg["w_max_rad_s"] = wheel_bound(motors)
     if controller is not None:
         mcfg["controller"] = controller
     pose = (0.0, 0.0, 0.0)
@@ -157,6 +159,20 @@ def run(setup, awc="static", controller=None, seed=0, slave_config=None, master_
     out = {k: result[k] for k in order if k in result}
     out.update({k: v for k, v in result.items() if k not in out})
     return _rounded(out), trace, ref
+
+
+def wheel_bound(motors=None):
+    """The wheel-speed bound the master commands within (rad/s): the slave's rated top speed, or what the motors
+    reach at full duty (min(omega_max, K (1023 - dead-zone)), the model's steady state) where that is lower."""
+    from sim.plant import DEFAULT_MOTOR
+    from slave.node import RATED_TOP_SPEED_CRAD_S
+
+    top = RATED_TOP_SPEED_CRAD_S / 100.0
+    for side in ("l", "r"):
+        m = (motors or {}).get(side, DEFAULT_MOTOR)
+        reach = min(float(m["omega_max_rad_s"]), float(m["K"]) * (1023.0 - float(m["deadzone_duty"])))
+        top = min(top, reach)
+    return top
 
 
 def _bound(ref, geo, w_max):
