@@ -62,9 +62,12 @@ _RANGES = {  # key: (low, high), inclusive
 }
 
 
+_INTEGERS = ("encoder_lines", "loop_hz", "ttl_ms")
+
+
 def merged(overrides):
     """Defaults updated with `overrides`, checked; raises ValueError naming the bad key."""
-    cfg = {}
+    cfg = {}  # type: dict
     for key in DEFAULTS:
         cfg[key] = DEFAULTS[key]
     if overrides:
@@ -75,7 +78,10 @@ def merged(overrides):
     for key in _RANGES:
         lo, hi = _RANGES[key]
         v = cfg[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
+        if key in _INTEGERS:
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise ValueError("%s must be a whole number from %d to %d" % (key, lo, hi))
+        elif isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
             raise ValueError("%s must be a number from %g to %g" % (key, lo, hi))
     if cfg["controller"] not in ("p", "pd", "pursuit", "kanayama"):
         raise ValueError("controller must be p, pd, pursuit or kanayama")

@@ -77,7 +77,7 @@ class Planner:
 
     def _to_point(self, legs, x0, y0, th0, x, y, allow_reverse=True):
         """Legs from (x0, y0) heading th0 to (x, y); returns the heading the robot arrives with."""
-        d = math.hypot(x - x0, y - y0)
+        d = paths.dist(x - x0, y - y0)
         if d < 0.002:
             return th0
         bearing = math.atan2(y - y0, x - x0)
@@ -89,7 +89,7 @@ class Planner:
         return face
 
     def point(self, pose, x, y, heading=None):
-        legs = []
+        legs = []  # type: list
         th = self._to_point(legs, pose[0], pose[1], pose[2], x, y)
         if heading is not None and (abs(wrap(heading - th)) > 0.5 * FINAL_TOL_RAD or not legs):
             legs.append(TurnLeg(wrap(heading), FINAL_TOL_RAD))
@@ -101,7 +101,7 @@ class Planner:
         """Through every point in order: stopping at each (turn, drive) or passing through (one rounded path)."""
         if len(xs) < 1 or len(xs) != len(ys):
             raise ValueError("a points goal needs at least one point")
-        legs = []
+        legs = []  # type: list
         if stop:
             x0, y0, th = pose
             for x, y in zip(xs, ys):
@@ -118,9 +118,9 @@ class Planner:
         choice (round when corner_radius > 0)."""
         if corners is None:
             corners = "stop"
-        legs = []
+        legs = []  # type: list
         x0, y0, th0 = pose
-        if math.hypot(xs[0] - x0, ys[0] - y0) > 0.01:
+        if paths.dist(xs[0] - x0, ys[0] - y0) > 0.01:
             th0 = self._to_point(legs, x0, y0, th0, xs[0], ys[0], allow_reverse=False)
         if corners == "round" and speeds is None:
             path = paths.rounded(xs, ys, self.corner_radius)
@@ -148,7 +148,7 @@ class Planner:
 
     def curve(self, pose, path, kind):
         """A generated path (paths.circle, paths.lemniscate) laid out from the robot's pose."""
-        legs = []
+        legs = []  # type: list
         h = path.heading(0)
         if abs(wrap(h - pose[2])) > ALIGNED_RAD:
             legs.append(TurnLeg(h, HANDOVER_RAD))

@@ -37,8 +37,12 @@ class Geometry:
         if top <= w_max:
             return 1.0
         k = w_max / top
-        out[0] *= k
-        out[1] *= k
+        if a >= b:  # the faster wheel exactly at the bound (the product could round one ulp above it)
+            out[0] = w_max if out[0] > 0.0 else -w_max
+            out[1] *= k
+        else:
+            out[0] *= k
+            out[1] = w_max if out[1] > 0.0 else -w_max
         return k
 
     def top_speed(self, w_max):

@@ -263,7 +263,12 @@ class MasterNode:
         g.forward(link.speed[0], link.speed[1], meas)
         o = self.odometry
         body = self._body
-        if self.goal.step(self.follower, o.x, o.y, o.theta, meas[0], meas[1], self.dt, body) == DONE:
+        goal = self.goal
+        if goal is None:
+            self._wheels[0] = 0.0
+            self._wheels[1] = 0.0
+            return
+        if goal.step(self.follower, o.x, o.y, o.theta, meas[0], meas[1], self.dt, body) == DONE:
             self.goal = None
             self.goals_done += 1
             self.mode = ARMED

@@ -13,6 +13,11 @@ MAX_POINTS = 250  # vertices in one path: 5 float arrays, 5 KB of RAM at most (d
 STEP_M = 0.02  # sampling of the generated curves
 
 
+def dist(dx, dy):
+    """sqrt(dx^2 + dy^2): MicroPython's math has no hypot."""
+    return math.sqrt(dx * dx + dy * dy)
+
+
 class Path:
     def __init__(self, xs, ys, speeds=None):
         """xs, ys: sequences of vertex coordinates (m), at least 2, no two consecutive equal; speeds: per-vertex
@@ -32,7 +37,7 @@ class Path:
             raise ValueError("a path's speeds need one value per vertex")
         acc = 0.0
         for i in range(1, n):
-            d = math.hypot(self.x[i] - self.x[i - 1], self.y[i] - self.y[i - 1])
+            d = dist(self.x[i] - self.x[i - 1], self.y[i] - self.y[i - 1])
             if not d > 1e-4:
                 raise ValueError("a path's consecutive vertices must be at least 0.1 mm apart")
             acc += d
@@ -181,8 +186,8 @@ def rounded(xs, ys, radius, step=STEP_M):
     for i in range(1, n - 1):
         ax, ay = xs[i] - xs[i - 1], ys[i] - ys[i - 1]
         bx, by = xs[i + 1] - xs[i], ys[i + 1] - ys[i]
-        la = math.hypot(ax, ay)
-        lb = math.hypot(bx, by)
+        la = dist(ax, ay)
+        lb = dist(bx, by)
         ax, ay, bx, by = ax / la, ay / la, bx / lb, by / lb
         turn = math.atan2(ax * by - ay * bx, ax * bx + ay * by)
         if abs(turn) < 1e-3:
@@ -210,7 +215,7 @@ def rounded(xs, ys, radius, step=STEP_M):
     fx = [ox[0]]
     fy = [oy[0]]
     for i in range(1, len(ox)):
-        if math.hypot(ox[i] - fx[-1], oy[i] - fy[-1]) > 1e-3:
+        if dist(ox[i] - fx[-1], oy[i] - fy[-1]) > 1e-3:
             fx.append(ox[i])
             fy.append(oy[i])
     return Path(fx, fy)

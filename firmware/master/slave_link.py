@@ -44,7 +44,7 @@ class SlaveLink:
         self.config = None  # the slave's CONFIG values once asked
         self.heard_ms = clock.ticks_ms()  # last valid telemetry
         self.telemetry = 0
-        self.telemetry_gaps = 0  # telemetry frames missing by their sequence numbers
+        self.frames_lost = 0  # frames from the slave missing by their sequence numbers
         self.reboots = 0  # the slave's clock went backwards: it restarted
         self._seq = -1
         # the request in flight
@@ -66,10 +66,11 @@ class SlaveLink:
         return self.parser.pump(self._readinto, self._one, _RX_BYTES_PER_PASS)
 
     def _on_frame(self, msg_id, seq, flags, body, n):
+        # every frame from the slave shares one sequence space: a gap in it is a frame lost on the way
+        if self._seq >= 0:
+            self.frames_lost += (seq - self._seq - 1) & 0xFF
+        self._seq = seq
         if msg_id == M.TELEMETRY:  # 50 Hz: read in place, no tuple (the payload starts at body[4])
-            if self._seq >= 0:
-                self.telemetry_gaps += (seq - self._seq - 1) & 0xFF
-            self._seq = seq
             t_ms = M.u16(body, 4) | (M.u16(body, 6) << 16)  # masked to 30 bits by the slave: a small int
             if t_ms < self.t_ms:
                 self.reboots += 1

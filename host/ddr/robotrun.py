@@ -151,7 +151,7 @@ def run(setup, awc="static", controller=None, seed=0, slave_config=None, master_
         "master_cpu_percent": round(mrep["load_percent"], 1),
         "slave_cpu_percent": round(srep["load_percent"], 1),
         "slave_tick_overruns": sim.slave.loop.overruns,
-        "telemetry_gaps": node.link.telemetry_gaps,
+        "slave_frames_lost": node.link.frames_lost,
         "seed": seed,
     })
     order = ["scenario", "awc", "controller", "duration_s", "time_lower_bound_s", "time_ratio", "rms_error_m",
