@@ -2,10 +2,13 @@
 #
 # Gains are per wheel: kp in duty per rad/s, ki in duty per rad, awc_gain in 1/s (back-calculation, see pi.py).
 # The defaults suit the documented placeholder motor (K 0.055 rad/s per duty, tau 0.1 s) until the motors are
-# identified: kp = tau / (K * lambda) with lambda = 35 ms, Ti = 0.6 tau, awc_gain 30/s. docs/anti-windup.md has the
-# sweep behind them (the AWC gain trades step overshoot against windup-recovery undershoot).
+# identified, as the inner loop of a position loop: kp = tau / (K * lambda) with lambda = 40 ms (45.5, rounded to
+# 45), Ti = kp / ki = 1.2 tau (the PI's zero, 1/Ti, below the motor's pole: unsaturated steps overshoot at most 3 %,
+# tests/sim/test_inner_loop.py; Ti = 0.6 tau overshot 33 %), awc_gain 8/s (the best of the saturating step and
+# windup recovery at these gains). docs/anti-windup.md has the measurements and what they cost (slower load
+# rejection, more lag behind a ramp).
 
-DEFAULT_GAINS = {"kp": 51.9, "ki": 865.0, "awc_gain": 30.0}
+DEFAULT_GAINS = {"kp": 45.0, "ki": 375.0, "awc_gain": 8.0}
 
 # Safe settings: the slave accepts only gains and estimator settings under which its discrete loop stays stable and
 # well damped on every motor it admits, whoever sends them. The analysis behind the numbers (the linear loop tick

@@ -67,7 +67,11 @@ def test_the_default_gains_are_inside_with_margin():
 
 
 def test_the_pll_needs_its_own_lower_gains():
-    assert refused({"estimator": "pll"}, "gains_l.ki must be at most 650 duty per rad with kp 51.9 and the pll")
+    high = {"kp": 51.9, "ki": 865.0, "awc_gain": 30.0}  # safe with the moving average
+    assert not refused({"gains_l": high, "gains_r": high})
+    assert refused({"estimator": "pll", "gains_l": high, "gains_r": high},
+                   "gains_l.ki must be at most 650 duty per rad with kp 51.9 and the pll")
+    assert not refused({"estimator": "pll"})  # the default gains suit both estimators
     pll = {"estimator": "pll", "gains_l": PLL_GAINS, "gains_r": PLL_GAINS}
     assert not refused(pll)
     assert refused(dict(pll, pll_bandwidth=44.9), "pll_bandwidth must be 45 to 50 rad/s at 100 Hz")

@@ -2,6 +2,7 @@
 # loop: parking at a zero setpoint (docs/anti-windup.md) and coasting on a non-finite value.
 from rig import decoder
 from sim.hal import GpioPort, PwmBank, SimClock, SimPin, SimPWM
+from slave.config import DEFAULT_GAINS
 from slave.control import VelocityLoop, Wheel
 from slave.motor import Motor
 from slave.pi import AWC_STATIC, PI
@@ -82,11 +83,12 @@ def test_setpoints():
     assert wheels[0].setpoint == 3.0 and wheels[1].setpoint == -2.0
 
 
-def wheel_rig(kp=51.9, ki=865.0):
+def wheel_rig(kp=DEFAULT_GAINS["kp"], ki=DEFAULT_GAINS["ki"]):
     dec, drv = decoder(1)
     port = GpioPort()
     motor = Motor(SimPWM(PwmBank(), SimPin(port, 13, SimPin.OUT, 0)), SimPin(port, 0, SimPin.OUT, 0), None, 0, False)
-    w = Wheel(dec, MovingAverage(dec.counts_per_rev, 2), PI(kp, ki, AWC_STATIC, 30.0), motor, 1, 6.0, 4.0, False)
+    pi = PI(kp, ki, AWC_STATIC, DEFAULT_GAINS["awc_gain"])
+    w = Wheel(dec, MovingAverage(dec.counts_per_rev, 2), pi, motor, 1, 6.0, 4.0, False)
     return w, drv, motor
 
 
@@ -117,7 +119,8 @@ def test_a_parked_wheel_resumes_at_once_from_a_clear_integrator():
     fresh, _, _ = wheel_rig()
     fresh.setpoint = 10.0
     ticks(fresh, 1)
-    assert not w.parked and motor.duty == fresh.motor.duty == 519  # as from rest: kp * e, no stale integral
+    # as from rest: kp * e, no stale integral
+    assert not w.parked and motor.duty == fresh.motor.duty == int(DEFAULT_GAINS["kp"] * 10.0)
 
 
 def test_a_wheel_holding_a_real_duty_is_not_parked():

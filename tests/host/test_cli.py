@@ -30,7 +30,9 @@ def test_static_awc_beats_no_antiwindup_on_the_saturating_step(capsys):
     static = run_json(capsys, "sim", "run", "velocity-step", "--awc", "static", "--json")
     assert none["overshoot_percent"] > 10.0
     assert static["overshoot_percent"] < 2.0
-    assert static["iae"] < 0.6 * none["iae"]
+    # 56 % at the earlier gains (Ti = 0.6 tau), 74 % at the damped defaults, whose loop without AWC winds up less:
+    # docs/anti-windup.md; 60 % at those earlier gains is checked in tests/sim/test_inner_loop.py
+    assert static["iae"] < 0.8 * none["iae"]
     assert none["saturated_fraction"] > static["saturated_fraction"]
 
 

@@ -10,6 +10,7 @@ from ddr import stability
 from sim.wired_host import SimHost
 from slave import config
 from slave.pi import AWC_STATIC, PI
+from slave.store import gains_to_e4
 
 
 def test_every_setting_inside_the_bounds_keeps_every_admissible_motor_damped():
@@ -76,7 +77,7 @@ def test_acknowledged_gains_give_a_bounded_correctly_signed_response(e4, target)
     assert acknowledged(h, e4) == safe  # the wire takes exactly what the firmware's check takes
     event("acknowledged" if safe else "refused")
     if not safe:
-        assert h.node.gains_e4["l"] == [519000, 8650000, 300000]
+        assert h.node.gains_e4["l"] == gains_to_e4(config.DEFAULT_GAINS)
         return
     assert h.request(M.SET_MODE, (M.ARMED, 0)) == M.OK
     speeds = []

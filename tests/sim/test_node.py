@@ -4,6 +4,10 @@ import numpy as np
 
 from common import messages as M
 from sim.wired_host import SimHost
+from slave import config
+from slave.store import gains_to_e4
+
+DEFAULT_E4 = gains_to_e4(config.DEFAULT_GAINS)  # the default gains as SET_GAINS carries them
 
 
 def armed(**kw):
@@ -164,7 +168,7 @@ def test_a_corrupt_settings_file_means_defaults_and_a_flag(tmp_path):
     path.write_text('{"version": 1, "check": 1, "body": {"config": {}, "gains_e4": {"l": [1,2,3], "r": [1,2,3]}}}')
     h = SimHost(store_path=str(path))
     assert h.node.flags & M.FLAG_CONFIG_DEFAULTS
-    assert h.node.gains_e4["l"] == [519000, 8650000, 300000]
+    assert h.node.gains_e4["l"] == DEFAULT_E4
     h.step(6)
     assert h.peer.latest[M.HEARTBEAT].values[2] & M.FLAG_CONFIG_DEFAULTS
     path.write_text("not json at all {")
@@ -268,14 +272,15 @@ def test_gains_outside_the_safe_settings_are_refused_and_not_applied(tmp_path):
                 (1, 100000, 5800001, 0),  # ki just above 280 + 30 kp at kp 10
                 (2, 0, 2800001, 0)):  # integral only, just above 280
         assert h.request(M.SET_GAINS, bad) == M.BAD_ARG, bad
-    assert h.node.gains_e4 == before and h.node.loop.wheels[0].pi.awc_gain == 30.0
+    assert h.node.gains_e4 == before and h.node.loop.wheels[0].pi.awc_gain == config.DEFAULT_GAINS["awc_gain"]
     assert h.request(M.SET_GAINS, (2, 550000, 12500000, 1000000)) == M.OK  # the corner itself is safe
     assert SimHost(store_path=path).node.gains_e4["l"] == [550000, 12500000, 1000000]
 
 
 def test_a_config_change_is_refused_when_the_gains_would_not_be_safe_with_it():
     h = SimHost()
-    # the PLL at 100 Hz needs ki <= 650 at kp 51.9: the default gains stay with the moving average
+    # the PLL at 100 Hz needs ki <= 650: gains above that, safe with the moving average, keep it refused
+    assert h.request(M.SET_GAINS, (2, 519000, 8650000, 300000)) == M.OK
     assert h.request(M.SET_CONFIG, (1, 1, 2, 100, 2, 450, 1023, 0)) == M.BAD_ARG
     assert h.request(M.SET_CONFIG, (1, 0, 3, 100, 2, 450, 1023, 0)) == M.BAD_ARG  # a 3-tick average at 100 Hz
     assert h.request(M.SET_GAINS, (2, 300000, 5000000, 300000)) == M.OK
@@ -291,7 +296,7 @@ def test_stored_gains_outside_the_safe_settings_mean_defaults(tmp_path):
     Store(os, path).save({}, {"l": [519000, 8650000, 10 ** 9], "r": [519000, 8650000, 300000]})
     h = SimHost(store_path=path)
     assert h.node.flags & M.FLAG_CONFIG_DEFAULTS
-    assert h.node.loop.wheels[0].pi.awc_gain == 30.0
+    assert h.node.loop.wheels[0].pi.awc_gain == config.DEFAULT_GAINS["awc_gain"]
 
 
 def test_last_err_says_defaults_from_the_first_heartbeat(tmp_path):
