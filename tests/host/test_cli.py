@@ -60,7 +60,7 @@ def test_never_settling_serialises_as_null(capsys):
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["sim", "run", "circle"], "unknown scenario"),
+    (["sim", "run", "spiral"], "unknown scenario"),
     (["sim", "run", "velocity-step", "--loop-hz", "500"], "loop_hz"),
     (["sim", "run", "velocity-step", "--pll-bandwidth", "80", "--estimator", "pll"], "pll_bandwidth"),
     (["sim", "run", "velocity-step", "--csv", "/nonexistent/dir/x.csv"], "cannot write"),
