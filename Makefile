@@ -6,7 +6,7 @@ STUBS := $(VENV)/stubs
 READY := $(VENV)/.ready
 OUT := out
 
-.PHONY: all setup test test-py test-upy sim bench lint clean romfs
+.PHONY: all setup test test-py test-upy sim bench lint clean romfs romfs-master
 
 all: setup
 
@@ -45,8 +45,12 @@ bench: setup
 romfs: setup
 	$(BIN)/python -m ddr.romfs slave
 
+# The master's: build/romfs/master.romfs and build/romfs/master-fs/main.py, from firmware/master/manifest.py.
+romfs-master: setup
+	$(BIN)/python -m ddr.romfs master
+
 lint: setup
-	cd firmware && ../$(BIN)/python -m mypy --config-file mypy.ini slave common
+	cd firmware && ../$(BIN)/python -m mypy --config-file mypy.ini slave common master
 	$(BIN)/python -m mypy --ignore-missing-imports --explicit-package-bases host/ddr sim
 
 clean:

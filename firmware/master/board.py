@@ -1,0 +1,86 @@
+# The master board: the boot order, the REPL escape, and `machine`'s UART and clock injected into the logic.
+#
+# Boot (docs/pins.md, "Master"): main.py turns Ctrl-C off, run() reads the GPIO16 jumper once and, unless it is
+# fitted, takes UART0 from the REPL, sets 160 MHz and opens UART0 for the slave link. Only the jumper leads to the
+# REPL; nothing the slave sends can (its telemetry carries 0x03 bytes, Ctrl-C). The master drives no motor: what
+# keeps the robot still through a master reset is the slave's command watchdog (no SET_SPEED for 300 ms: ramp to
+# zero; no frame for 500 ms: motors off).
+# This module's top level has no branch, and must keep none: a Ctrl-C that arrived just before main.py turned it off
+# is raised at the first branch the VM takes, and that must lie inside run()'s try.
+import gc
+import os
+import time
+
+import machine
+import micropython
+
+from micropython import const
+
+from master.pins import MAINTENANCE
+
+_UART_BAUD = const(115200)
+_UART_RXBUF = const(256)  # bytes of UART0 ring buffer: 22 ms of the line (the port's default of 16 holds 1.3 ms)
+_CPU_HZ = const(160000000)  # the port runs at 80 MHz until told (80 or 160 only)
+_RETRY_MS = const(1000)  # after a failure, with nothing sent meanwhile, the node is built again
+_SETTINGS = "master.json"  # on the board's filesystem, beside main.py
+
+
+def maintenance_requested():
+    """The REPL escape: the GPIO16 jumper to GND, read once at power-up, with no window and no delay. GPIO16 has
+    neither a pull nor an IRQ of its own: the board carries a 10 k pull-up."""
+    return machine.Pin(MAINTENANCE, machine.Pin.IN).value() == 0
+
+
+def take_uart():
+    """UART0 from the REPL (dupterm slot 1) for the slave link, and the CPU at 160 MHz."""
+    os.dupterm(None, 1)
+    machine.freq(_CPU_HZ)
+    return machine.UART(0, _UART_BAUD, rxbuf=_UART_RXBUF, timeout=0)  # timeout 0: readinto returns None at once
+
+
+def start(uart):
+    """The node on this board's UART and clock, with the settings of master.json. Its modules are imported here,
+    after the REPL has let go of UART0: importing them is the slow part of the boot. Settings the node cannot be
+    built on (store.load refuses what config.merged refuses) mean the defaults, as a missing file does."""
+    from master import store
+    from master.node import MasterNode
+
+    try:
+        node = MasterNode(uart, time, store.load(_SETTINGS))
+    except Exception:  # (a second failure, with the defaults, goes to run(): a retry in a second)
+        node = MasterNode(uart, time, None)
+    # Collections only when an allocation fails: a function whose frame needs more than 11 words takes it from the
+    # heap and gives it back at once, every call (py/objfun.c), and the stock _boot.py's threshold (a quarter of the
+    # heap) would turn that churn into ~1 ms GC pauses in the position loop.
+    gc.collect()
+    gc.threshold(-1)
+    return node
+
+
+def serve(node, passes=None):
+    """The main loop: node.poll() as often as the CPU allows, forever (passes None) or `passes` times (tests)."""
+    if passes is None:
+        while True:
+            node.poll()
+    while passes > 0:
+        node.poll()
+        passes -= 1
+
+
+def run():
+    """The master from power-up. Returns only when the jumper is fitted (main.py then ends at the REPL). Otherwise it
+    neither returns nor raises, since either would leave an interpreter at a REPL nobody can reach: any failure (a
+    node that cannot be built, a stray KeyboardInterrupt) stops sending and builds the node again after _RETRY_MS
+    (the old node is unreferenced by then: serve() held the only reference). Only SystemExit passes, which nothing
+    in the firmware raises."""
+    uart = None
+    while True:
+        try:
+            if uart is None:
+                if maintenance_requested():
+                    micropython.kbd_intr(3)  # the REPL's Ctrl-C back (main.py turned it off)
+                    return
+                uart = take_uart()
+            serve(start(uart))
+        except (Exception, KeyboardInterrupt):
+            time.sleep_ms(_RETRY_MS)
