@@ -142,13 +142,14 @@ def frozen_manifest(board="slave", where=BUILD):
 UNIX_BLOCK_BYTES = 32  # a GC block on the 64-bit unix port (4 words); a boxed float takes one
 
 
-def _live_floats(out):
-    """Floats alive at the end of a heap run: the F blocks of the heap map heap_slave.py prints after its last
-    collection. They cost the board nothing (floats live inside the object there), so they leave the figure."""
+def _live_floats(out, script="heap_slave", when=""):
+    """Floats alive at the end of a heap run: the F blocks of the heap map heap_slave.py (heap_master.py) prints
+    after its last collection (or at an earlier point `when`: heap_master.py's " modules", " node", " path" ...).
+    They cost the board nothing (floats live inside the object there), so they leave the figure."""
     lines = out.splitlines()
     try:
-        a = lines.index("heap_slave layout:")
-        b = lines.index("heap_slave layout end")
+        a = lines.index(script + " layout" + when + ":")
+        b = lines.index(script + " layout end", a)
     except ValueError:
         return 0
     return sum(ln.split(":", 1)[1].count("F") for ln in lines[a + 1:b] if ":" in ln and "GC" not in ln
@@ -156,11 +157,15 @@ def _live_floats(out):
 
 
 def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSIZE, image=None):
-    """Run tests/upy/heap_slave.py on the unix port: the whole slave (what="node") or its velocity loop ("loop"),
-    the firmware from a ROMFS image (deploy="romfs", `image` or one built here), from .mpy files ("mpy") or from the
-    sources ("py"). Returns its figures (bytes of the unix port's heap, the image's own bytes left out) plus
-    `board_bytes`: the larger of the built and peak figures over UNIX_PER_BOARD. The .mpy files are compiled for
-    the unix port's arch: the same bytes as the board's while the firmware has no @native/@viper code."""
+    """Run tests/upy/heap_BOARD.py on the unix port: the whole slave (what="node") or its velocity loop ("loop"),
+    or the whole master with a path goal (board="master", what="node"), the firmware from a ROMFS image
+    (deploy="romfs", `image` or one built here), from .mpy files ("mpy") or from the sources ("py"). Returns its
+    figures (bytes of the unix port's heap, the image's own bytes left out) plus `board_bytes`: the larger of the
+    built and peak figures, less the boxed floats, over UNIX_PER_BOARD. The .mpy files are compiled for the unix
+    port's arch: the same bytes as the board's while the firmware has no @native/@viper code."""
+    script = "heap_" + board
+    if not (UPY / (script + ".py")).is_file():
+        raise DdrError("no heap run for board %r: expected %s" % (board, UPY / (script + ".py")))
     with tempfile.TemporaryDirectory(prefix="ddr-heap-") as tmp:
         args = []
         path = [str(UPY)]
@@ -174,13 +179,16 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
         else:
             raise DdrError("deploy must be romfs, mpy or py, not %r" % deploy)
         env = dict(os.environ, MICROPYPATH=":".join(path))
-        out = _run([tool("micropython"), "-X", "heapsize=%d" % heapsize, str(UPY / "heap_slave.py"), what] + args,
-                   "the %s heap run from %s at heapsize %d" % (what, deploy, heapsize), env)
-    line = [s for s in out.splitlines() if s.startswith("heap_slave %s: ok;" % what)]
+        out = _run([tool("micropython"), "-X", "heapsize=%d" % heapsize, str(UPY / (script + ".py")), what] + args,
+                   "the %s %s heap run from %s at heapsize %d" % (board, what, deploy, heapsize), env)
+    line = [s for s in out.splitlines() if s.startswith("%s %s: ok;" % (script, what))]
     if not line:
-        raise DdrError("the %s heap run from %s printed no figures: %s" % (what, deploy, out.strip()[-200:]))
+        raise DdrError("the %s %s heap run from %s printed no figures: %s" % (board, what, deploy, out.strip()[-200:]))
     figures = {k: int(v) for k, v in (kv.split("=") for kv in line[0].split(";", 1)[1].split())}
-    figures["float_bytes"] = _live_floats(out) * UNIX_BLOCK_BYTES
+    figures["float_bytes"] = _live_floats(out, script) * UNIX_BLOCK_BYTES
+    for when in ("modules", "node", "path", "built"):  # heap_master.py's earlier maps
+        if "%s layout %s:" % (script, when) in out:
+            figures["float_bytes_" + when] = _live_floats(out, script, " " + when) * UNIX_BLOCK_BYTES
     used = max(figures["used_built"], figures["used_peak"]) - figures["float_bytes"]
     figures["board_bytes"] = int(round(used / UNIX_PER_BOARD))
     return figures

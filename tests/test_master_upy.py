@@ -1,0 +1,150 @@
+# The master on the real MicroPython toolchain: its boot and main loop on the fake board (sim/upy_board), its ROMFS
+# image, its heap at board scale with a 250-vertex path goal, its link paths without allocation, and the type check
+# of its board files against the ESP8266 stubs. A missing tool fails, never skips. docs/memory.md, "Master", reads
+# the figures (`pytest -s` prints them).
+import os
+import re
+import subprocess
+import sys
+
+import pytest
+
+from ddr import romfs
+from test_board_paths import changes, tables
+from test_micropython import FIRMWARE, ROOT, run, tool
+
+MAIN = str(ROOT / "firmware/master/main.py")
+BOARD_RUN = str(ROOT / "tests/upy/master_board_run.py")
+# The whole master from ROMFS at board scale, floats left out (docs/memory.md, "Master"), as of this writing: about
+# 21.0 KB following a 250-vertex path, about 30.2 KB while paths.circle builds it (its lists of tuples and of
+# coordinates alive beside the new arrays), which is all the ~30 KB the board has free after boot. These bounds only
+# catch growth; the budget is the xfail below.
+HEAP_BOUND = 22 * 1024
+BUILD_BOUND = 32 * 1024
+
+
+def board_run(tmp_path, what, settings=None):
+    if settings is not None:
+        (tmp_path / "master.json").write_text(settings)
+    env = dict(os.environ, MICROPYPATH="%s:%s" % (ROOT / "sim/upy_board", FIRMWARE))
+    p = subprocess.run([tool("micropython"), "-X", "heapsize=480k", BOARD_RUN, what, MAIN], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, (p.stdout + p.stderr)[-4000:]
+    return p.stdout
+
+
+def heartbeat_gaps(out):
+    m = re.search(r"gaps_ms=([-\d,]*)", out)
+    return [int(g) for g in m.group(1).split(",") if g]
+
+
+def test_the_jumper_leaves_the_repl_on_uart0(tmp_path):
+    assert "master_board_run escape: ok" in board_run(tmp_path, "escape")
+
+
+def test_the_board_boots_onto_the_slave_link_with_its_settings_file(tmp_path):
+    # the node's loop rate shows in its HEARTBEATs: every 10 ticks, 200 ms at the default 50 Hz
+    for settings, gap in ((None, 200), ('{"loop_hz": 25}', 400), ('{"loop_hz": 25, "nonsense": 1}', 200), ("{", 200),
+                          ('{"loop_hz": 25.0}', 200)):  # (a float loop rate is refused: the defaults)
+        d = tmp_path / str(len(os.listdir(tmp_path)))
+        d.mkdir()
+        out = board_run(d, "settings", settings)
+        assert "master_board_run settings: ok" in out, out
+        gaps = heartbeat_gaps(out)
+        assert gaps and set(gaps) == {gap}, (settings, out)
+
+
+def test_a_stray_ctrl_c_costs_a_second_of_silence_then_a_new_node(tmp_path):
+    out = board_run(tmp_path, "faults")
+    assert "master_board_run faults: ok" in out, out
+    gaps = heartbeat_gaps(out)
+    assert gaps.count(200) == len(gaps) - 1  # the one other gap: the new node's uptime starting again
+
+
+@pytest.fixture(scope="module")
+def image(tmp_path_factory):
+    for name in ("mpy-cross", "mpremote", "micropython"):
+        tool(name)
+    return romfs.build("master", tmp_path_factory.mktemp("romfs"))
+
+
+def test_the_master_image_holds_what_its_manifest_ships(image):
+    pairs = romfs.manifest("master")
+    listed = {dst for _, dst in pairs}
+    # every master module ships, and the codec it imports
+    for f in sorted((FIRMWARE / "master").glob("*.py")):
+        if f.name != "manifest.py":
+            assert ("master/" + f.name if f.name != "main.py" else "main.py") in listed, f
+    assert {"common/__init__.py", "common/frame.py", "common/messages.py"} <= listed
+    p = subprocess.run([tool("micropython"), str(ROOT / "tests/upy/romfs_list.py"), str(image.path)],
+                       capture_output=True, text=True, timeout=60, env=dict(os.environ, MICROPYPATH=""))
+    assert p.returncode == 0, p.stdout + p.stderr
+    files = {s.split()[0] for s in p.stdout.split("\n") if s.startswith("/rom/")}
+    assert files == {"/rom/" + dst[:-3] + ".mpy" for _, dst in pairs if dst not in romfs.FS_FILES}
+    assert [dst for _, dst in image.fs_files] == ["main.py"] and image.size <= romfs.PARTITION_BYTES
+    print("master ROMFS image: %d bytes, %.1f %% of the partition" % (image.size, 100.0 * image.size
+                                                                      / romfs.PARTITION_BYTES))
+
+
+@pytest.fixture(scope="module")
+def figures():
+    for name in ("mpy-cross", "mpremote", "micropython"):
+        tool(name)
+    fig = romfs.heap_use("romfs", "master")
+    scale = romfs.UNIX_PER_BOARD
+    print("\nwhole master from ROMFS: unix bytes used (of them boxed floats) -> board scale (floats out, /%.2f)"
+          % scale)
+    for label, used, floats in (("modules", "used_modules", "float_bytes_modules"),
+                                ("modules + node", "used_node", "float_bytes_node"),
+                                ("  while a 250-vertex circle is built", "used_path", "float_bytes_path"),
+                                ("modules + node + 250-vertex path goal", "used_built", "float_bytes_built"),
+                                ("peak while following it", "used_peak", "float_bytes")):
+        print("  %s: %d (%d) -> %.0f" % (label, fig[used], fig[floats], (fig[used] - fig[floats]) / scale))
+    return fig
+
+
+def test_the_whole_master_with_a_path_goal_loads_runs_and_stays_under_its_bound(figures):
+    fig = figures
+    assert fig["modules"] == 14 and fig["path_n"] == 250 and fig["ticks"] >= 250, fig
+    assert fig["image_heap"] > 0 and fig["helper"] > 0
+    assert fig["used_modules"] < fig["used_node"] < fig["used_built"] <= fig["used_peak"], fig
+    assert fig["board_bytes"] <= HEAP_BOUND, fig
+    assert (fig["used_path"] - fig["float_bytes_path"]) / romfs.UNIX_PER_BOARD <= BUILD_BOUND, fig
+
+
+@pytest.mark.xfail(strict=True, reason="the master from ROMFS takes about 21.0 KB at board scale following a "
+                                       "250-vertex path and 30.2 KB while building it, over the 18 KB budget "
+                                       "(docs/memory.md, Master)")
+def test_the_whole_master_uses_at_most_18_kb_at_board_scale(figures):
+    assert figures["board_bytes"] <= romfs.BUDGET
+    assert (figures["used_path"] - figures["float_bytes_path"]) / romfs.UNIX_PER_BOARD <= romfs.BUDGET
+
+
+def test_the_slave_link_paths_do_not_allocate():
+    env = {"MICROPYPATH": "%s:%s" % (ROOT / "tests/upy", FIRMWARE)}
+    code, out = run([tool("micropython"), "-X", "heapsize=524288", str(ROOT / "tests/upy/heap_master.py"), "alloc"],
+                    env)
+    assert code == 0, out[-3000:]
+    # Parser.pump of TELEMETRY, SlaveLink.receive of HEARTBEAT and ACK, send_speed and send_heartbeat: heap_lock
+    assert "heap_master alloc: ok" in out and "heap_master passes: ok" in out, out[-3000:]
+    maps = tables(out)
+    assert len(maps) == 2 + 2 * 3, len(maps)
+    # SlaveLink.receive of a TELEMETRY frame: its four speeds become floats, the only blocks it may leave
+    made = changes(maps[0], maps[1])
+    assert made == {(".", "F"): 4}, made
+    # whole main-loop passes in IDLE, ARMED and RUNNING (the position loop on a 250-vertex circle): floats only,
+    # which the ESP8266 keeps inside the object
+    windows = re.findall(r"heap_master window (\w+): passes=(\d+) ticks=(\d+) allocating=(\d+)", out)
+    assert [w[0] for w in windows] == ["IDLE", "ARMED", "RUNNING"], windows
+    for k, (mode, passes, ticks, allocating) in enumerate(windows):
+        made = changes(maps[2 + 2 * k], maps[3 + 2 * k])
+        assert set(made) == {(".", "F")}, (mode, made)
+        print("%s: %s passes (%s ticks), %s of them allocating: %d floats, nothing else"
+              % (mode, passes, ticks, allocating, made[(".", "F")]))
+
+
+def test_the_master_type_checks_against_the_esp8266_stubs():
+    if not (ROOT / ".venv/stubs/machine.pyi").exists():
+        pytest.fail("ESP8266 stubs missing: run `make`")
+    code, out = run([sys.executable, "-m", "mypy", "--config-file", "mypy.ini", "master"], cwd=FIRMWARE)
+    assert code == 0, out
