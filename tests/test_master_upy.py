@@ -10,17 +10,16 @@ import sys
 import pytest
 
 from ddr import romfs
+from master.paths import MAX_POINTS
 from test_board_paths import changes, tables
 from test_micropython import FIRMWARE, ROOT, run, tool
 
 MAIN = str(ROOT / "firmware/master/main.py")
 BOARD_RUN = str(ROOT / "tests/upy/master_board_run.py")
-# The whole master from ROMFS at board scale, floats left out (docs/memory.md, "Master"), as of this writing: about
-# 21.0 KB following a 250-vertex path, about 30.2 KB while paths.circle builds it (its lists of tuples and of
-# coordinates alive beside the new arrays), which is all the ~30 KB the board has free after boot. These bounds only
-# catch growth; the budget is the xfail below.
-HEAP_BOUND = 22 * 1024
-BUILD_BOUND = 32 * 1024
+# The whole master from ROMFS at board scale, floats left out (docs/memory.md, "Master"): about 17.8 KiB following
+# a path of MAX_POINTS vertices, and no more while paths.circle builds it (its vertices go straight into the arrays).
+HEAP_BOUND = romfs.BUDGET
+BUILD_BOUND = romfs.BUDGET
 
 
 def board_run(tmp_path, what, settings=None):
@@ -105,16 +104,13 @@ def figures():
 
 def test_the_whole_master_with_a_path_goal_loads_runs_and_stays_under_its_bound(figures):
     fig = figures
-    assert fig["modules"] == 14 and fig["path_n"] == 250 and fig["ticks"] >= 250, fig
+    assert fig["modules"] == 14 and fig["path_n"] == MAX_POINTS and fig["ticks"] >= 250, fig
     assert fig["image_heap"] > 0 and fig["helper"] > 0
     assert fig["used_modules"] < fig["used_node"] < fig["used_built"] <= fig["used_peak"], fig
     assert fig["board_bytes"] <= HEAP_BOUND, fig
     assert (fig["used_path"] - fig["float_bytes_path"]) / romfs.UNIX_PER_BOARD <= BUILD_BOUND, fig
 
 
-@pytest.mark.xfail(strict=True, reason="the master from ROMFS takes about 21.0 KB at board scale following a "
-                                       "250-vertex path and 30.2 KB while building it, over the 18 KB budget "
-                                       "(docs/memory.md, Master)")
 def test_the_whole_master_uses_at_most_18_kb_at_board_scale(figures):
     assert figures["board_bytes"] <= romfs.BUDGET
     assert (figures["used_path"] - figures["float_bytes_path"]) / romfs.UNIX_PER_BOARD <= romfs.BUDGET

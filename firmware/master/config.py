@@ -36,33 +36,17 @@ DEFAULTS = {
     "corner_radius_m": 0.05,  # corners driven through are rounded by arcs of this radius
 }
 
-_RANGES = {  # key: (low, high), inclusive
-    "wheel_radius_l_m": (0.005, 0.5),
-    "wheel_radius_r_m": (0.005, 0.5),
-    "wheel_separation_m": (0.02, 2.0),
-    "encoder_lines": (1, 100000),
-    "w_max_rad_s": (1.0, 100.0),
-    "wheel_accel_rad_s2": (1.0, 5000.0),
-    "loop_hz": (10, 100),
-    "ttl_ms": (20, 300),
-    "latency_s": (0.0, 0.3),
-    "lookahead_m": (0.01, 2.0),
-    "lookahead_time_s": (0.0, 2.0),
-    "kp_heading": (0.0, 100.0),
-    "kd_heading": (0.0, 10.0),
-    "kx": (0.0, 100.0),
-    "ky": (0.0, 10000.0),
-    "kth": (0.0, 200.0),
-    "k_along": (0.0, 50.0),
-    "lag_s": (0.0, 0.3),
-    "wheel_decel_rad_s2": (1.0, 5000.0),
-    "k_turn": (0.5, 100.0),
-    "tol_m": (0.0005, 0.1),
-    "corner_radius_m": (0.0, 2.0),
-}
-
-
 _INTEGERS = ("encoder_lines", "loop_hz", "ttl_ms")
+
+
+def _check(cfg, key, lo, hi):
+    """cfg[key] must be a number from lo to hi (inclusive); a whole number for the integer settings."""
+    v = cfg[key]
+    if key in _INTEGERS:
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise ValueError("%s must be a whole number from %d to %d" % (key, lo, hi))
+    elif isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
+        raise ValueError("%s must be a number from %g to %g" % (key, lo, hi))
 
 
 def merged(overrides):
@@ -75,14 +59,29 @@ def merged(overrides):
             if key not in DEFAULTS:
                 raise ValueError("unknown master setting " + key)
             cfg[key] = overrides[key]
-    for key in _RANGES:
-        lo, hi = _RANGES[key]
-        v = cfg[key]
-        if key in _INTEGERS:
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-                raise ValueError("%s must be a whole number from %d to %d" % (key, lo, hi))
-        elif isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
-            raise ValueError("%s must be a number from %g to %g" % (key, lo, hi))
+    # each bound is a call, not a table: the calls stay in flash with the bytecode, a table would take RAM
+    _check(cfg, "wheel_radius_l_m", 0.005, 0.5)
+    _check(cfg, "wheel_radius_r_m", 0.005, 0.5)
+    _check(cfg, "wheel_separation_m", 0.02, 2.0)
+    _check(cfg, "encoder_lines", 1, 100000)
+    _check(cfg, "w_max_rad_s", 1.0, 100.0)
+    _check(cfg, "wheel_accel_rad_s2", 1.0, 5000.0)
+    _check(cfg, "loop_hz", 10, 100)
+    _check(cfg, "ttl_ms", 20, 300)
+    _check(cfg, "latency_s", 0.0, 0.3)
+    _check(cfg, "lookahead_m", 0.01, 2.0)
+    _check(cfg, "lookahead_time_s", 0.0, 2.0)
+    _check(cfg, "kp_heading", 0.0, 100.0)
+    _check(cfg, "kd_heading", 0.0, 10.0)
+    _check(cfg, "kx", 0.0, 100.0)
+    _check(cfg, "ky", 0.0, 10000.0)
+    _check(cfg, "kth", 0.0, 200.0)
+    _check(cfg, "k_along", 0.0, 50.0)
+    _check(cfg, "lag_s", 0.0, 0.3)
+    _check(cfg, "wheel_decel_rad_s2", 1.0, 5000.0)
+    _check(cfg, "k_turn", 0.5, 100.0)
+    _check(cfg, "tol_m", 0.0005, 0.1)
+    _check(cfg, "corner_radius_m", 0.0, 2.0)
     if cfg["controller"] not in ("p", "pd", "pursuit", "kanayama"):
         raise ValueError("controller must be p, pd, pursuit or kanayama")
     if 1000 % cfg["loop_hz"]:

@@ -23,14 +23,13 @@ from master.kinematics import Geometry
 from master.odometry import Odometry
 from master.slave_link import ACKED, PENDING, SlaveLink
 
-# master modes
+# master modes (their names live with the host tools: ddr.protocol.MASTER_MODES, MASTER_FAULTS)
 BOOT = 0
 IDLE = 1
 ARMED = 2
 RUNNING = 3
 FAULT = 4
 ESTOP = 5
-MODE_NAMES = ("BOOT", "IDLE", "ARMED", "RUNNING", "FAULT", "ESTOP")
 # fault reasons
 F_NONE = 0
 F_SLAVE_LOST = 1  # no telemetry for LOST_MS
@@ -40,7 +39,6 @@ F_SLAVE_RESET = 4  # the slave rebooted under us
 F_REFUSED = 5  # the slave refused a mode change
 F_NO_ACK = 6  # a mode change went unanswered
 F_CRASH = 7  # the master's loop raised
-FAULT_NAMES = ("none", "slave lost", "slave failsafe", "slave estop", "slave reset", "refused", "no ack", "crash")
 LOST_MS = 200  # ten telemetry frames missed
 _HEARTBEAT_TICKS = const(10)  # 5 Hz at 50 Hz
 

@@ -9,8 +9,12 @@
 import math
 from array import array
 
-MAX_POINTS = 250  # vertices in one path: 5 float arrays, 5 KB of RAM at most (docs/memory.md)
+MAX_POINTS = 128  # vertices in one path: 4 float arrays (5 with waypoint speeds), 2 KB of RAM (docs/memory.md)
 STEP_M = 0.02  # sampling of the generated curves
+
+
+def _floats(n):
+    return array("f", bytes(4 * n))  # n zeros, made from raw bytes: no list of n floats on the way
 
 
 def dist(dx, dy):
@@ -21,28 +25,49 @@ def dist(dx, dy):
 class Path:
     def __init__(self, xs, ys, speeds=None):
         """xs, ys: sequences of vertex coordinates (m), at least 2, no two consecutive equal; speeds: per-vertex
-        speed limits (m/s) or None."""
-        n = len(xs)
-        if n < 2 or n != len(ys) or n > MAX_POINTS:
+        speed limits (m/s) or None. Or xs an int n: room for n vertices, which the caller writes into x and y and
+        then close()s (the generators do: no list of the points ever exists, RAM the board does not have)."""
+        n = xs if isinstance(xs, int) else len(xs)
+        if n < 2 or n > MAX_POINTS or (not isinstance(xs, int) and n != len(ys)):
             raise ValueError("a path needs 2 to %d vertices" % MAX_POINTS)
         self.n = n
-        self.x = array("f", xs)
-        self.y = array("f", ys)
-        self.s = array("f", [0.0] * n)  # arc length at each vertex, m
-        self.v = array("f", [0.0] * n)  # speed limit at each vertex after profiling, m/s
-        self.cap = array("f", [0.0] * n)  # the limit before profiling: curve bound and waypoint speed, m/s
+        self.x = _floats(n)
+        self.y = _floats(n)
+        self.s = _floats(n)  # arc length at each vertex, m
+        self.v = _floats(n)  # speed limit at each vertex after profiling, m/s
         self.accel = 1.0
-        self.user_v = array("f", speeds) if speeds is not None else None
-        if self.user_v is not None and len(self.user_v) != n:
-            raise ValueError("a path's speeds need one value per vertex")
+        self._top = 0.0
+        self._half = 0.0
+        self.length = 0.0
+        self.user_v = None
+        if speeds is not None:
+            if len(speeds) != n:
+                raise ValueError("a path's speeds need one value per vertex")
+            self.user_v = array("f", speeds)
+        if not isinstance(xs, int):
+            for i in range(n):
+                self.x[i] = xs[i]
+                self.y[i] = ys[i]
+            self.close()
+
+    def close(self, n=0):
+        """Arc lengths from the vertices (the first n of them, if given); checks them."""
+        if n:
+            if not 2 <= n <= len(self.x):
+                raise ValueError("a path needs at least 2 vertices")
+            self.n = n
+        x = self.x
+        y = self.y
         acc = 0.0
-        for i in range(1, n):
-            d = dist(self.x[i] - self.x[i - 1], self.y[i] - self.y[i - 1])
+        self.s[0] = 0.0
+        for i in range(1, self.n):
+            d = dist(x[i] - x[i - 1], y[i] - y[i - 1])
             if not d > 1e-4:
                 raise ValueError("a path's consecutive vertices must be at least 0.1 mm apart")
             acc += d
             self.s[i] = acc
         self.length = acc
+        return self
 
     def heading(self, i):
         """Heading of segment i (vertex i to i + 1), rad."""
@@ -62,21 +87,13 @@ class Path:
         `accel` (m/s^2) from v_start at the first vertex and down to v_end at the last. (The follower limits the
         acceleration from rest in time, so v_start defaults to no limit: a profile from 0 at s = 0 never starts.)"""
         self.accel = accel
+        self._top = geometry.top_speed(w_max)
+        self._half = 0.5 * geometry.sep
         n = self.n
         v = self.v
-        top = geometry.top_speed(w_max)
-        half = 0.5 * geometry.sep
         s = self.s
         for i in range(n):
-            lim = top
-            if 0 < i < n - 1:
-                k = abs(self.turn(i)) / (0.5 * (s[i + 1] - s[i - 1]))
-                lim = top / (1.0 + k * half)
-            u = self.user_v
-            if u is not None and u[i] < lim:
-                lim = u[i]
-            v[i] = lim
-            self.cap[i] = lim
+            v[i] = self.limit(i)
         if v_start < v[0]:
             v[0] = v_start
         if v_end < v[n - 1]:
@@ -91,6 +108,20 @@ class Path:
             if f < v[i]:
                 v[i] = f
 
+    def limit(self, i):
+        """Vertex i's limit before profiling (after profile() has been given the geometry): the curve bound and
+        any waypoint speed, m/s."""
+        lim = self._top
+        n = self.n
+        if 0 < i < n - 1:
+            s = self.s
+            k = abs(self.turn(i)) / (0.5 * (s[i + 1] - s[i - 1]))
+            lim = lim / (1.0 + k * self._half)
+        u = self.user_v
+        if u is not None and u[i] < lim:
+            lim = u[i]
+        return lim
+
     def speed_at(self, i, s_now):
         """Profile speed at arc length s_now on segment i: within the segment's own limit, and at constant
         acceleration from the vertex before and towards the vertex after."""
@@ -101,22 +132,12 @@ class Path:
         b = v[i] * v[i] + two_a * (s_now - s[i])
         if b < a:
             a = b
-        c = self.cap[i] if self.cap[i] < self.cap[i + 1] else self.cap[i + 1]
+        # within the segment, the faster of its two vertices' profiled speeds: the forward and backward passes keep
+        # each within its own limit, and a and b above hold it to them near either end
+        c = v[i] if v[i] > v[i + 1] else v[i + 1]
         if c * c < a:
             a = c * c
         return math.sqrt(a) if a > 0.0 else 0.0
-
-
-def _place(pts, x0, y0, th0):
-    """Rotate by th0 and move to (x0, y0): pts are (x, y) pairs laid out from the origin heading along +x."""
-    c = math.cos(th0)
-    s = math.sin(th0)
-    xs = []
-    ys = []
-    for x, y in pts:
-        xs.append(x0 + c * x - s * y)
-        ys.append(y0 + s * x + c * y)
-    return xs, ys
 
 
 def _steps(length, step):
@@ -133,11 +154,16 @@ def circle(radius, x0=0.0, y0=0.0, th0=0.0, laps=1.0):
     r = abs(radius)
     sign = 1.0 if radius > 0 else -1.0
     n = _steps(2.0 * math.pi * r * laps, STEP_M)
-    pts = []
+    p = Path(n + 1, None)
+    c = math.cos(th0)
+    sn = math.sin(th0)
     for k in range(n + 1):
         a = 2.0 * math.pi * laps * k / n
-        pts.append((r * math.sin(a), sign * r * (1.0 - math.cos(a))))
-    return Path(*_place(pts, x0, y0, th0))
+        x = r * math.sin(a)  # laid out from the origin along +x, then turned by th0 and moved to (x0, y0)
+        y = sign * r * (1.0 - math.cos(a))
+        p.x[k] = x0 + c * x - sn * y
+        p.y[k] = y0 + sn * x + c * y
+    return p.close()
 
 
 def lemniscate(a, x0=0.0, y0=0.0, th0=0.0):
@@ -145,17 +171,18 @@ def lemniscate(a, x0=0.0, y0=0.0, th0=0.0):
     along its heading: one lap of both lobes, back to the start."""
     if not 0.1 <= a <= 20.0:
         raise ValueError("lemniscate: the size a must be 0.1 to 20 m")
-    n = _steps(3.06 * a * 2.0, STEP_M) if a < 1.0 else _steps(6.1 * a, STEP_M)
-    rot = -math.pi / 4.0  # its tangent at t = 0 is at +45 degrees
+    n = _steps(6.1 * a, STEP_M)  # its length is 6.1 a
+    p = Path(n + 1, None)
+    rot = th0 - math.pi / 4.0  # its tangent at t = 0 is at +45 degrees
     c = math.cos(rot)
-    s = math.sin(rot)
-    pts = []
+    sn = math.sin(rot)
     for k in range(n + 1):
         t = 2.0 * math.pi * k / n
         x = a * math.sin(t)
-        y = a * math.sin(t) * math.cos(t)
-        pts.append((c * x - s * y, s * x + c * y))
-    return Path(*_place(pts, x0, y0, th0))
+        y = x * math.cos(t)
+        p.x[k] = x0 + c * x - sn * y
+        p.y[k] = y0 + sn * x + c * y
+    return p.close()
 
 
 def zigzag_points(legs=4, leg_m=0.5, corner_deg=90.0, x0=0.0, y0=0.0, th0=0.0):
@@ -164,58 +191,84 @@ def zigzag_points(legs=4, leg_m=0.5, corner_deg=90.0, x0=0.0, y0=0.0, th0=0.0):
     if not 1 <= legs <= 50 or not 0.05 <= leg_m <= 20.0 or not 10.0 <= corner_deg <= 170.0:
         raise ValueError("zig-zag: 1 to 50 legs of 0.05 to 20 m, corners of 10 to 170 degrees")
     turn = math.radians(corner_deg)
-    pts = [(0.0, 0.0)]
-    h = 0.0
-    x = y = 0.0
+    xs = [x0]
+    ys = [y0]
+    h = th0
     for k in range(legs):
-        x += leg_m * math.cos(h)
-        y += leg_m * math.sin(h)
-        pts.append((x, y))
+        xs.append(xs[-1] + leg_m * math.cos(h))
+        ys.append(ys[-1] + leg_m * math.sin(h))
         h += turn if k % 2 == 0 else -turn
-    return _place(pts, x0, y0, th0)
+    return xs, ys
 
 
 def rounded(xs, ys, radius, step=STEP_M):
     """The polyline with every corner replaced by an arc of `radius` tangent to both legs (each tangent point at
-    most 45 % of the way along a leg): a path a wheel-speed-bounded robot can follow without stopping."""
+    most 45 % of the way along a leg): a path a wheel-speed-bounded robot can follow without stopping. Arcs are
+    sampled every `step` (coarser if the whole would not fit in MAX_POINTS)."""
     n = len(xs)
     if n < 3 or radius <= 0.0:
         return Path(xs, ys)
-    ox = [xs[0]]
-    oy = [ys[0]]
+    total = 0.0  # arc length of all the arcs, to size the sampling
     for i in range(1, n - 1):
-        ax, ay = xs[i] - xs[i - 1], ys[i] - ys[i - 1]
-        bx, by = xs[i + 1] - xs[i], ys[i + 1] - ys[i]
-        la = dist(ax, ay)
-        lb = dist(bx, by)
-        ax, ay, bx, by = ax / la, ay / la, bx / lb, by / lb
-        turn = math.atan2(ax * by - ay * bx, ax * bx + ay * by)
-        if abs(turn) < 1e-3:
+        r, turn = _corner(xs, ys, i, radius)[2:4]
+        total += abs(turn) * r
+    room = MAX_POINTS - 2 - 2 * (n - 2)  # vertices left for finer arcs
+    if room < 0:
+        raise ValueError("a rounded path of %d corners needs more than %d vertices" % (n - 2, MAX_POINTS))
+    if total > 0.0 and total / step > room:
+        step = total / room
+    count = 2
+    for i in range(1, n - 1):
+        r, turn = _corner(xs, ys, i, radius)[2:4]
+        count += 1 + _chords(turn, r, step)
+    p = Path(count if count <= MAX_POINTS else MAX_POINTS, None)
+    px = p.x
+    py = p.y
+    px[0] = xs[0]
+    py[0] = ys[0]
+    m = 1
+    for i in range(1, n - 1):
+        sx, sy, r, turn, cx, cy = _corner(xs, ys, i, radius)
+        if turn == 0.0:
             continue
-        t = radius * math.tan(abs(turn) / 2.0)
-        lim = 0.45 * (la if la < lb else lb)
-        r = radius
-        if t > lim:
-            t = lim
-            r = t / math.tan(abs(turn) / 2.0)
-        sx, sy = xs[i] - ax * t, ys[i] - ay * t  # arc start on the incoming leg
-        sign = 1.0 if turn > 0 else -1.0
-        cx, cy = sx - sign * ay * r, sy + sign * ax * r  # centre, to the side the path turns to
-        k = int(math.ceil(abs(turn) * r / step))
-        if k < 2:
-            k = 2
+        k = _chords(turn, r, step)
         a0 = math.atan2(sy - cy, sx - cx)
         for j in range(k + 1):
-            a = a0 + sign * abs(turn) * j / k
-            ox.append(cx + r * math.cos(a))
-            oy.append(cy + r * math.sin(a))
-    ox.append(xs[-1])
-    oy.append(ys[-1])
-    # drop points closer than 1 mm to the previous one (an arc that ends where the next begins)
-    fx = [ox[0]]
-    fy = [oy[0]]
-    for i in range(1, len(ox)):
-        if dist(ox[i] - fx[-1], oy[i] - fy[-1]) > 1e-3:
-            fx.append(ox[i])
-            fy.append(oy[i])
-    return Path(fx, fy)
+            a = a0 + turn * j / k
+            qx = cx + r * math.cos(a)
+            qy = cy + r * math.sin(a)
+            if dist(qx - px[m - 1], qy - py[m - 1]) > 1e-3 and m < len(px) - 1:  # (an arc that ends where the next begins)
+                px[m] = qx
+                py[m] = qy
+                m += 1
+    if dist(xs[-1] - px[m - 1], ys[-1] - py[m - 1]) > 1e-3:
+        px[m] = xs[-1]
+        py[m] = ys[-1]
+        m += 1
+    return p.close(m)
+
+
+def _chords(turn, r, step):
+    k = int(math.ceil(abs(turn) * r / step))
+    return k if k >= 2 else 2
+
+
+def _corner(xs, ys, i, radius):
+    """Corner i's arc: its start on the incoming leg, radius, signed turn, centre (turn 0: no corner)."""
+    ax, ay = xs[i] - xs[i - 1], ys[i] - ys[i - 1]
+    bx, by = xs[i + 1] - xs[i], ys[i + 1] - ys[i]
+    la = dist(ax, ay)
+    lb = dist(bx, by)
+    ax, ay, bx, by = ax / la, ay / la, bx / lb, by / lb
+    turn = math.atan2(ax * by - ay * bx, ax * bx + ay * by)
+    if abs(turn) < 1e-3:
+        return xs[i], ys[i], 0.0, 0.0, xs[i], ys[i]
+    t = radius * math.tan(abs(turn) / 2.0)
+    lim = 0.45 * (la if la < lb else lb)
+    r = radius
+    if t > lim:
+        t = lim
+        r = t / math.tan(abs(turn) / 2.0)
+    sx, sy = xs[i] - ax * t, ys[i] - ay * t
+    sign = 1.0 if turn > 0 else -1.0
+    return sx, sy, r, turn, sx - sign * ay * r, sy + sign * ax * r  # centre: to the side the path turns to

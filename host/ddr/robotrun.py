@@ -6,6 +6,7 @@ import numpy as np
 
 from ddr import tracking
 from ddr.errors import DdrError
+from ddr.protocol import MASTER_FAULTS, MASTER_MODES
 
 SCENARIOS = ("point", "points", "circle", "lemniscate", "zigzag", "path")
 CONTROLLERS = ("p", "pd", "pursuit", "kanayama")
@@ -110,11 +111,11 @@ def run(setup, awc="static", controller=None, seed=0, slave_config=None, master_
         sim.run(BOOT_S, until=lambda s: s.node.mode == node_mod.IDLE)
         if node.mode != node_mod.IDLE:
             raise DdrError("the simulated master did not find the slave (mode %s, fault %s)" % (
-                node_mod.MODE_NAMES[node.mode], node_mod.FAULT_NAMES[node.fault]))
+                MASTER_MODES[node.mode], MASTER_FAULTS[node.fault]))
         node.arm()
         sim.run(1.0, until=lambda s: s.node.mode == node_mod.ARMED)
         if node.mode != node_mod.ARMED:
-            raise DdrError("the simulated slave did not arm (fault %s)" % node_mod.FAULT_NAMES[node.fault])
+            raise DdrError("the simulated slave did not arm (fault %s)" % MASTER_FAULTS[node.fault])
         try:
             goal, ref = _plan(node, setup, node.pose())
         except ValueError as exc:
@@ -144,8 +145,8 @@ def run(setup, awc="static", controller=None, seed=0, slave_config=None, master_
         "awc": awc,
         "controller": node.follower.name,
         "reached": bool(reached),
-        "master_mode": node_mod.MODE_NAMES[node.mode],
-        "master_fault": node_mod.FAULT_NAMES[node.fault],
+        "master_mode": MASTER_MODES[node.mode],
+        "master_fault": MASTER_FAULTS[node.fault],
         "counts_lost": int(sum(lost)),
         "w_max_rad_s": w_max,
         "master_cpu_percent": round(mrep["load_percent"], 1),

@@ -166,7 +166,7 @@ def test_the_profile_brakes_to_zero_at_the_end_within_the_acceleration():
         assert p.v[last] == 0.0
         assert p.speed_at(last - 1, p.s[last]) == 0.0
         for i in range(p.n):
-            assert p.v[i] <= p.cap[i] + 1e-6
+            assert p.v[i] <= p.limit(i) + 1e-6
             assert p.v[i] * p.v[i] <= 2.0 * a * (p.length - p.s[i]) + 1e-4  # can always stop by the end
             if i:
                 ds = p.s[i] - p.s[i - 1]
@@ -215,9 +215,9 @@ def test_speed_at_on_a_straight_stop_is_monotone():
 
 def test_waypoint_speeds_cap_the_profile():
     p = profiled(R.node(), paths.Path([0.0, 1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 0.0], [0.3, 0.5, 0.2, 0.4]))
-    assert [round(c, 4) for c in p.cap] == [0.3, 0.5, 0.2, 0.4]
+    assert [round(p.limit(i), 4) for i in range(p.n)] == [0.3, 0.5, 0.2, 0.4]
     for i in range(p.n):
-        assert p.v[i] <= p.cap[i] + 1e-6
+        assert p.v[i] <= p.limit(i) + 1e-6
     assert p.v[3] == 0.0
 
 
@@ -240,4 +240,4 @@ def test_bad_paths_are_refused():
 def test_a_path_of_max_points_vertices():
     n = paths.MAX_POINTS
     p = paths.Path([0.01 * k for k in range(n)], [0.0] * n)
-    assert p.n == 250 and abs(p.length - 0.01 * (n - 1)) < F32
+    assert p.n == n and abs(p.length - 0.01 * (n - 1)) < F32

@@ -4,6 +4,7 @@
 import math
 
 from common import messages as M
+from ddr.protocol import MASTER_MODES
 from master import node as N
 from sim.robot_sim import RobotSim
 
@@ -11,7 +12,7 @@ from sim.robot_sim import RobotSim
 def ready(**kw):
     sim = RobotSim(**kw)
     sim.run(3.0, until=lambda s: s.node.mode == N.IDLE)
-    assert sim.node.mode == N.IDLE, N.MODE_NAMES[sim.node.mode]
+    assert sim.node.mode == N.IDLE, MASTER_MODES[sim.node.mode]
     return sim
 
 

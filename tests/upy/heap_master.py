@@ -1,10 +1,10 @@
-# Run under `micropython -X heapsize=N`: the whole master (its modules, a MasterNode, a 250-vertex path goal) loads,
+# Run under `micropython -X heapsize=N`: the whole master (its modules, a MasterNode, a MAX_POINTS-vertex path goal) loads,
 # brings a stand-in slave through the boot handshake, follows the path, and prints what it used; or checks that its
 # 50 Hz link paths do not allocate (how the figures are read: docs/memory.md, "Master").
 # Usage: heap_master.py node|alloc [IMAGE]
 #   node:  the figures: "heap_master node: ok; key=value ..." in bytes of the unix port's heap (gc.mem_free
 #          differences after gc.collect, from `free0`, the baseline just before the firmware loads): used_modules
-#          (imports), used_node (+ the node), used_path (+ a 250-vertex circle while paths.circle builds it: its
+#          (imports), used_node (+ the node), used_path (+ a MAX_POINTS-vertex circle while paths.circle builds it: its
 #          arrays and the lists they are made from), used_built (+ the goal, its path profiled), used_peak (the
 #          largest of the collected samples while it runs), and `helper`: the stand-in slave's own objects, left out
 #          of them all.
@@ -231,7 +231,7 @@ def node_run(image):
     paths.Path.__init__ = _real_init
     _real_init = None
     used_path = _path_peak - helper
-    assert path.n == paths.MAX_POINTS == 250, path.n
+    assert path.n == paths.MAX_POINTS, path.n
     g = node.planner.curve(node.pose(), path, "circle")
     assert node.go(g) == M.OK
     path = None
@@ -259,8 +259,9 @@ def node_run(image):
     print("heap_master layout end")
     print("heap_master node: ok; heap_total=%d free_start=%d image_heap=%d free0=%d helper=%d used_modules=%d "
           "used_node=%d used_path=%d used_built=%d used_peak=%d used_end=%d low_water=%d ticks=%d modules=%d "
-          "path_n=250" % (heap_total, free_start, image_heap, free0, helper, used_modules, used_node, used_path,
-                          used_built, max(used_peak, used_end), used_end, free0 - low - helper, node.ticks, modules))
+          "path_n=%d" % (heap_total, free_start, image_heap, free0, helper, used_modules, used_node, used_path,
+                          used_built, max(used_peak, used_end), used_end, free0 - low - helper, node.ticks, modules,
+                          paths.MAX_POINTS))
 
 
 class IntSink:
@@ -394,7 +395,7 @@ def window(name, node, slave, clock, t_ms, passes):
 
 
 def passes_run():
-    """The node's main-loop passes in IDLE, ARMED and RUNNING (a 250-vertex circle), one window each."""
+    """The node's main-loop passes in IDLE, ARMED and RUNNING (a MAX_POINTS-vertex circle), one window each."""
     from common import frame
     from common import messages as M
     from master import goal, node as N, paths
