@@ -1,6 +1,8 @@
 # Runs under the MicroPython unix port (ddr bench --calibrate): the time of every firmware path the simulator
-# charges to the slave's CPU, and of the reference loops whose ESP8266 times are published, on this machine.
-# Prints one JSON object {"ref_us": {...}, "unix_us": {...}}, microseconds per iteration; ddr.cpucal turns it into
+# charges to the slave's CPU and to the master's (the master_* paths), and of the reference loops whose ESP8266
+# times are published, on this machine.
+# Prints one JSON object {"ref_us": {...}, "unix_us": {...}, "detail_us": {...}}, microseconds per iteration (detail:
+# the master's tick on each drive it is timed on, the dearer of which is its path); ddr.cpucal turns it into
 # board microseconds (docs/cpu.md). Each figure is the best of several repetitions, the loop's own cost taken out.
 import gc
 import io
@@ -109,7 +111,7 @@ class Uart:
         return len(data)
 
 
-def make_node():
+def make_node(uart=None):
     clock = time  # the board's clock calls are C functions: a Python stand-in would overcharge every pass
     port = GpioPort()
     bank = PwmBank()
@@ -118,7 +120,7 @@ def make_node():
           "enc_r": (SimPin(port, P.ENC_R_A), SimPin(port, P.ENC_R_B), P.ENC_R_A, P.ENC_R_B),
           "pwm_l": SimPWM(bank, SimPin(port, P.PWM_L, 1, 0)), "pwm_r": SimPWM(bank, SimPin(port, P.PWM_R, 1, 0)),
           "dir_l": SimPin(port, P.DIR_L, 1, 0), "dir_r": SimPin(port, P.DIR_R, 1, 0), "hard": P.HARD_IRQ}
-    uart = Uart()
+    uart = uart if uart is not None else Uart()
     node = SlaveNode(uart, clock, lambda ov: app.build(hw, ov), NullStore())
     return node, uart, clock, hw
 
@@ -130,8 +132,12 @@ def frames(msg_id, values, k, flags=0):
 
 def rx_cost(node, uart, stream, k, n_bytes):
     """Per frame: pumping `k` frames of `n_bytes` wire bytes each through the node's reader."""
+    return pump_cost(node.parser, stream, k)
+
+
+def pump_cost(parser, stream, k):
+    """Per frame: pumping a stream of `k` frames through `parser` (frame.Parser.pump, as the boards read)."""
     one = bytearray(1)
-    parser = node.parser
 
     def run(n, _):
         for _ in range(n):
@@ -233,6 +239,347 @@ def node_paths(out):
     out["rx_rejected"] = rx_cost(node, uart, bytes(bad) * 20, 20, len(bad)) - len(bad) * out["rx_byte"]
 
 
+# --- the master node's passes --------------------------------------------------------------------------------------
+#
+# The master runs on the same clock calls as the slave (the time module's: C functions, as on the board) and a fake
+# UART. It is brought up as on the robot: a real SlaveNode (not polled: it only answers frames) takes the master's
+# frames (SET_MODE, GET_CONFIG) and its replies go back, both ways through the parsers, with TELEMETRY every 20 ms
+# keeping the link alive, until the node is ARMED; go() then starts a real goal. The timed tick is the real
+# poll() -> _tick() path: only the tick's due time and the link's last-heard time are set between passes, and each
+# timing checks that every pass ran the tick in the mode meant (a renamed attribute fails the calibration rather than
+# timing something else). Frames are built with messages.Encoder from the protocol's fields only.
+
+_one = bytearray(1)
+_TICKS = 1000  # tick passes per timing (the heartbeat goes every 10th: whole periods of it)
+_WARM = 200  # tick passes before a timing, checked to write nothing past the stubbed senders
+_SENDERS = ("send_speed", "send_heartbeat")  # the link's frame writers in a tick (timed as master_tx_*)
+_SPEED_CRAD = 2000  # the wheels at 20 rad/s (0.7 m/s) while a goal is timed
+
+
+def deliver(parser, data):
+    parser.pump(io.BytesIO(data).readinto, _one, 1 << 20)
+
+
+def telemetry(tx, t_ms, speed_crad, counts, mode):
+    """A TELEMETRY frame (the protocol's fields: t_ms, setpoints, speeds, counts, duties, mode, flags)."""
+    return bytes(tx.encode(M.TELEMETRY, (t_ms & 0x3FFFFFFF, speed_crad, speed_crad, speed_crad, speed_crad,
+                                         counts[0], counts[1], 400, 400, mode, 0)))
+
+
+def _no_send(a=0, b=0, c=0, d=0, e=0, f=0):  # (no *args: the tuple would cost more than the call)
+    pass
+
+
+def capture(uart):
+    """The uart's writes from now on, as bytes, until `del uart.write`."""
+    sent = []
+
+    def write(data):
+        sent.append(bytes(data))
+        return len(data)
+
+    uart.write = write
+    return sent
+
+
+class Written:
+    """The frames written through `uart` from now on, counted by msg_id, until `del uart.write` (the bytes are not
+    kept: kept across ticks they would pin the heap in small pieces)."""
+
+    def __init__(self, uart):
+        self.ids = {}
+        self._parser = frame.Parser(self._frame, M.SCHEMAS, M.SIZES)
+        uart.write = self.write
+
+    def _frame(self, msg_id, seq, flags, body, n):
+        self.ids[msg_id] = self.ids.get(msg_id, 0) + 1
+
+    def write(self, data):
+        self._parser.feed(bytes(data))
+        return len(data)
+
+
+class Peer:
+    """The master's slave while it boots and arms: a real SlaveNode answering its frames, and TELEMETRY every 20 ms
+    with that node's mode."""
+
+    def __init__(self):
+        self.uart = Uart()
+        self.sent = capture(self.uart)
+        self.node = make_node(self.uart)[0]
+        self.tx = M.Encoder()
+        self.last = None
+
+    def exchange(self, master, master_sent):
+        for data in master_sent:
+            deliver(self.node.parser, data)
+        del master_sent[:]
+        now = time.ticks_ms()
+        if self.last is None or time.ticks_diff(now, self.last) >= 20:
+            self.last = now
+            self.sent.append(telemetry(self.tx, now, 0, (0, 0), self.node.mode))
+        for data in self.sent:
+            deliver(master.link.parser, data)
+        del self.sent[:]
+
+
+class Master:
+    """A MasterNode with one controller on a fake UART, and the goals its tick is timed on, planned at once."""
+
+    def __init__(self, mnode, paths, follow, controller):
+        import math
+
+        self.mnode = mnode
+        self.controller = controller
+        self.uart = Uart()
+        self.sent = capture(self.uart)  # for the peer, until armed
+        node = self.node = mnode.MasterNode(self.uart, time, {"controller": controller})
+        node.reraise = True  # an exception in a pass fails the calibration instead of faulting the node
+        # a profiled lemniscate, the robot an eighth of the way along it and 5 mm to its left; a point drive, the
+        # robot 40 % of the way to a point 1 m ahead
+        lem = paths.lemniscate(0.5)
+        curve = node.planner.curve(node.pose(), lem, "lemniscate")
+        point = node.planner.point(node.pose(), 1.0, 0.0)
+        i = lem.n // 8
+        h = lem.heading(i)
+        self.goals = (("curve", curve, (lem.x[i] - 0.005 * math.sin(h), lem.y[i] + 0.005 * math.cos(h), h + 0.02)),
+                      ("point", point, (0.4, 0.005, 0.02)))
+        for name, goal, _ in self.goals:
+            if not isinstance(goal.leg(), follow.DriveLeg):
+                raise RuntimeError("master calibration: the %s goal does not start with a drive" % name)
+
+    def arm(self, peer):
+        node = self.node
+        mnode = self.mnode
+
+        def until(mode, what):
+            t0 = time.ticks_ms()
+            while node.mode != mode:
+                if time.ticks_diff(time.ticks_ms(), t0) > 3000:
+                    raise RuntimeError("master calibration: the node never got %s (mode %d, fault %d)"
+                                       % (what, node.mode, node.fault))
+                node.poll()
+                peer.exchange(node, self.sent)
+
+        until(mnode.IDLE, "out of BOOT")
+        if node.arm() != M.OK:
+            raise RuntimeError("master calibration: arm() refused")
+        until(mnode.ARMED, "ARMED")
+        del self.uart.write
+        self.sent = None
+
+    def place(self, x, y, heading, speed_crad):
+        """The robot at (x, y, heading), its wheels at speed_crad as the slave's last TELEMETRY says."""
+        node = self.node
+        node.odometry.resync()
+        deliver(node.link.parser, telemetry(M.Encoder(), time.ticks_ms(), speed_crad, (0, 0), M.ARMED))
+        node.odometry.set_pose(x, y, heading)
+
+    def tick_cost(self, what, goal=None):
+        """us of one tick pass in the node's present mode (and goal), without the frames it writes (their own
+        paths, master_tx_*): the link's senders are stubbed meanwhile, and no frame may go out."""
+        node = self.node
+        uart = self.uart
+        link = node.link
+        mode = node.mode
+        ticks_us = time.ticks_us
+        ticks_ms = time.ticks_ms
+        poll = node.poll
+
+        def ticks(n, _):
+            for _ in range(n):
+                node._next = ticks_us()  # due now
+                link.heard_ms = ticks_ms()  # the slave just heard (no telemetry comes meanwhile)
+                poll()
+
+        def loop_only(n, _):
+            for _ in range(n):
+                node._next = ticks_us()
+                link.heard_ms = ticks_ms()
+
+        leg = goal.leg() if goal is not None else None
+
+        def check(t0, n):
+            if node.ticks - t0 != n or node.mode != mode or node.crashes or (goal is not None and (
+                    node.goal is not goal or goal.leg() is not leg)):
+                raise RuntimeError("master calibration: %s: %d of %d passes ticked, mode %d (meant %d), goal %s"
+                                   % (what, node.ticks - t0, n, node.mode, mode,
+                                      "kept" if goal is None or node.goal is goal else "lost"))
+
+        for name in _SENDERS:
+            setattr(link, name, _no_send)
+        try:
+            written = Written(uart)
+            t0 = node.ticks
+            ticks(_WARM, None)
+            del uart.write
+            check(t0, _WARM)
+            if written.ids:
+                raise RuntimeError("master calibration: %s: the tick wrote msg %s past the stubbed senders"
+                                   % (what, ", ".join("0x%02x" % i for i in written.ids)))
+            overruns = node.overruns
+            t0 = node.ticks
+            t = best(ticks, _TICKS)
+            check(t0, _TICKS * REPEAT)
+        finally:
+            for name in _SENDERS:
+                delattr(link, name)
+        if node.overruns != overruns:
+            raise RuntimeError("master calibration: %s: the tick counted overruns" % what)
+        return t - best(loop_only, _TICKS)
+
+
+def master_streams(k=40):
+    """What the master receives, built before the heap is cut up: k TELEMETRY frames (the wheels forward, then back,
+    so that the stream's end joins its start and every frame moves the pose), k HEARTBEATs, and an ACK to SET_MODE
+    for each sequence number 0..255."""
+    e = M.Encoder()
+    tlm = b"".join(telemetry(e, 5000 + 20 * i, _SPEED_CRAD, (100000 + 25 * j, 100000 + 28 * j), M.ARMED)
+                   for i, j in ((i, i if i <= k // 2 else k - i) for i in range(k)))
+    hb = frames(M.HEARTBEAT, (123456, M.ARMED, 0, 0), k)
+    acks = b"".join(bytes(e.encode(M.ACK, (M.SET_MODE, s, M.OK))) for s in range(256))
+    return k, tlm, hb, acks
+
+
+def master_rx(node, out, streams):
+    """TELEMETRY, HEARTBEAT and ACK frames handled by the master's link (their bytes taken out: rx_byte)."""
+    k, tlm, hb, acks = streams
+    link = node.link
+    odo = node.odometry
+    odo.resync()  # the stream's counts are the reference from its first frame on
+    heard, jumps, updates = link.telemetry, odo.jumps, odo.updates
+    out["master_rx_TELEMETRY"] = pump_cost(link.parser, tlm, k) - len(tlm) // k * out["rx_byte"]
+    n = 20 * REPEAT * k  # frames pump_cost fed
+    if link.telemetry - heard != n or odo.jumps != jumps or odo.updates - updates != n - 1:
+        raise RuntimeError("master calibration: TELEMETRY not taken as meant (%d of %d read, %d jumps)"
+                           % (link.telemetry - heard, n, odo.jumps - jumps))
+    out["master_rx_HEARTBEAT"] = pump_cost(link.parser, hb, k) - len(hb) // k * out["rx_byte"]
+    # an ACK answering the request in flight (a SET_MODE), each after its request went out: the master's sequence
+    # numbers brought to 0 first (by frames it sends anyway), so that a round of 256 matches acks and ends where it
+    # began
+    for _ in range(256):
+        if link.tx.seq == 0:
+            break
+        link.send_heartbeat(0, 0, 0, 0)
+    nb = len(acks) // 256
+    vals = (M.ARMED, 0)
+    request = link.request
+    flush = link.flush
+    pump = link.parser.pump
+    one = _one
+    empty = io.BytesIO(b"").readinto
+
+    def answered(n, _):
+        for _ in range(n):
+            readinto = io.BytesIO(acks).readinto
+            for i in range(256):
+                request(M.SET_MODE, vals)
+                flush()
+                pump(readinto, one, nb)
+
+    def unanswered(n, _):
+        for _ in range(n):
+            for i in range(256):
+                request(M.SET_MODE, vals)
+                flush()
+                pump(empty, one, nb)
+
+    readinto = io.BytesIO(acks).readinto
+    for i in range(256):
+        request(M.SET_MODE, vals)
+        flush()
+        pump(readinto, one, nb)
+        if link.busy():
+            raise RuntimeError("master calibration: an ACK did not answer the request it was built for")
+    with_ack, bare = best_pair(answered, unanswered, 8)
+    out["master_rx_ACK"] = (with_ack - bare) / 256 - nb * out["rx_byte"]
+    answered(1, None)  # the last request answered
+    if link.busy():
+        raise RuntimeError("master calibration: a request is left unanswered")
+
+
+def packed(make):
+    """make() with a collection every 8 KB allocated: the unix port boxes every float, and a lemniscate's planning
+    (or a SlaveNode's building) would otherwise strew its live ones over the whole heap, which is collected only
+    when full, and leave no block whole for the arrays that follow. (Never timed; the board's floats are not
+    boxed.)"""
+    threshold = gc.threshold()
+    gc.collect()
+    gc.threshold(8192)
+    try:
+        return make()
+    finally:
+        gc.threshold(threshold)
+
+
+def master_paths(out, detail):
+    """The master_* paths into out (rx_byte, the slave's, already there). One node per controller, each made,
+    armed and timed alone, so that the heap around the timings is about as free as around the slave's."""
+    from master import follow, paths
+    from master import node as mnode
+
+    for controller in follow.FOLLOWERS:
+        first = controller == follow.FOLLOWERS[0]
+        m = packed(lambda: Master(mnode, paths, follow, controller))
+        streams = packed(master_streams) if first else None
+        m.arm(packed(Peer))
+        gc.collect()
+        node = m.node
+        if first:
+            link = node.link
+            out["master_tx_SET_SPEED"] = call_cost(link.send_speed, (2000, -2000, node.cfg["ttl_ms"]))
+            out["master_tx_HEARTBEAT"] = call_cost(link.send_heartbeat, (123456, mnode.ARMED, 0, 0))
+            master_rx(node, out, streams)
+            streams = None
+            m.place(0.0, 0.0, 0.0, 0)
+            out["master_tick_idle"] = m.tick_cost("the ARMED tick")
+
+            def passes(n, _):
+                for _ in range(n):
+                    node.poll()
+
+            node._next = time.ticks_add(time.ticks_us(), 1 << 28)  # the next tick far away: idle passes
+            t0 = node.ticks
+            out["master_pass_idle"] = best(passes, 5000)
+            if node.ticks != t0:
+                raise RuntimeError("master calibration: an idle pass ran the tick")
+        per = []
+        for name, goal, (x, y, h) in m.goals:
+            if node.go(goal) != M.OK:
+                raise RuntimeError("master calibration: go() refused")
+            m.place(x, y, h, _SPEED_CRAD)
+            c = m.tick_cost("the RUNNING tick (%s, %s)" % (controller, name), goal)
+            detail["master_tick_%s_%s" % (controller, name)] = c
+            per.append(c)
+            node.stop()
+        out["master_tick_" + controller] = max(per)  # the dearer drive (a path's): what a tick must fit
+        m = node = None
+
+
+def best_pair(f, g, n):
+    """best() of f and of g, run by turns: a figure that is the difference of the two is not left to a machine
+    that was busy for the one and not the other."""
+    tf = tg = 1 << 30
+    for _ in range(2 * REPEAT):
+        for h in (f, g):
+            gc.collect()
+            t0 = time.ticks_us()
+            h(n, None)
+            d = time.ticks_diff(time.ticks_us(), t0)
+            if h is f and d < tf:
+                tf = d
+            elif h is g and d < tg:
+                tg = d
+    return tf / n, tg / n
+
+
+def call_cost(f, args, n=2000):
+    def run(n, _):
+        for _ in range(n):
+            f(*args)
+    return best(run, n)
+
+
 def reference(ref):
     for f in (int_add, float_add, int_mul, float_mul, int_div, float_div):
         t = best(f, 200000)
@@ -246,8 +593,10 @@ def main():
     unix = {}       # then charges neither side alone
     callbacks(unix)
     node_paths(unix)
+    detail = {}
+    master_paths(unix, detail)
     reference(ref)
-    print(json.dumps({"ref_us": ref, "unix_us": unix}))
+    print(json.dumps({"ref_us": ref, "unix_us": unix, "detail_us": detail}))
 
 
 main()

@@ -18,7 +18,9 @@ TABLE = ROOT / "sim" / "cpu_costs.json"
 ESP8266_80MHZ_S = {"int_add": 15.55, "float_add": 18.34, "int_mul": 17.96, "float_mul": 18.92, "int_div": 16.96,
                    "float_div": 21.46}
 SPEEDUP_160 = {"central": 1.8, "pessimistic": 1.6}
-FLOAT_PATHS = ("tick",)  # float arithmetic dominates: scaled by the float loops
+# float arithmetic dominates: scaled by the float loops (the slave's control tick, the master's position loop for
+# each controller; the master's idle tick is link checks and counters, like the frame paths: int)
+FLOAT_PATHS = ("tick", "master_tick_p", "master_tick_pd", "master_tick_pursuit", "master_tick_kanayama")
 # Not measurable off the board: a settings write (LittleFS on the ESP8266's SPI flash: a 4 KB sector erase is
 # typically 30-50 ms; the write and the rename add a few ms). No callback runs meanwhile (flash cache off).
 STORE_SAVE_US = {"central": 40000.0, "pessimistic": 80000.0}
@@ -26,10 +28,11 @@ HEAPSIZE = "256k"
 
 
 def firmware_digest(root=ROOT):
-    """A digest of every firmware source the calibrated paths run: the table is stale when it changes."""
+    """A digest of every firmware source the calibrated paths run (the slave's, the master's, the shared protocol):
+    the table is stale when one changes."""
     h = hashlib.sha256()
     for f in sorted((root / "firmware").rglob("*.py")):
-        if f.parent.name in ("slave", "common"):
+        if f.parent.name in ("slave", "master", "common"):
             h.update(f.relative_to(root).as_posix().encode())
             h.update(f.read_bytes())
     return h.hexdigest()[:16]
@@ -45,25 +48,34 @@ def factors(ref_us):
     return out
 
 
+def _board(unix, f, end, path_of=lambda k: k):
+    """{key: board us} at one end; path_of(key) is the path whose kind scales it."""
+    return {k: round(max(us, 0.0) * f["float" if path_of(k) in FLOAT_PATHS else "int"][end], 1)
+            for k, us in sorted(unix.items())}
+
+
 def table(measured):
     ref, unix = measured["ref_us"], measured["unix_us"]
+    detail = measured.get("detail_us", {})
     f = factors(ref)
     board = {}
     for end in ("central", "pessimistic"):
-        costs = {}
-        for path, us in sorted(unix.items()):
-            kind = "float" if path in FLOAT_PATHS else "int"
-            costs[path] = round(max(us, 0.0) * f[kind][end], 1)
+        costs = _board(unix, f, end)
         costs["store_save"] = STORE_SAVE_US[end]
         board[end] = costs
     return {
-        "about": "ESP8266 (160 MHz) microseconds per firmware path; written by `ddr bench --calibrate`, see docs/cpu.md",
+        "about": "ESP8266 (160 MHz) microseconds per firmware path, the slave's and the master's (master_*); written "
+                 "by `ddr bench --calibrate`, see docs/cpu.md",
         "firmware_digest": firmware_digest(),
         "reference_esp8266_80mhz_s_per_million": ESP8266_80MHZ_S,
         "reference_unix_us": {k: round(v, 5) for k, v in ref.items()},
         "factor": {k: {e: round(v, 1) for e, v in d.items()} for k, d in f.items()},
         "unix_us": {k: round(v, 3) for k, v in sorted(unix.items())},
         "board_us": board,
+        # what a path's figure was taken from, not charged: the master's tick on each drive it is timed on (its
+        # master_tick_<controller> is the dearer)
+        "detail_board_us": {end: _board(detail, f, end, lambda k: k.rsplit("_", 1)[0])
+                            for end in ("central", "pessimistic")},
     }
 
 
@@ -73,10 +85,41 @@ def measure(runs=3):
     # a modest heap, as the board's: in a big one, code that allocates (floats, frames) measures slower and varies
     tables = [table(json.loads(run_upy("bench_cpu_upy.py", "CPU calibration", HEAPSIZE))) for _ in range(runs)]
     out = tables[0]
-    for end in ("central", "pessimistic"):
-        for path in out["board_us"][end]:
-            vals = sorted(t["board_us"][end][path] for t in tables)
-            out["board_us"][end][path] = vals[len(vals) // 2]
+    for key in ("board_us", "detail_board_us"):
+        for end in ("central", "pessimistic"):
+            for path in out[key][end]:
+                vals = sorted(t[key][end][path] for t in tables)
+                out[key][end][path] = vals[len(vals) // 2]
+    return out
+
+
+# The link's rates (docs/cpu.md): the master ticks at 50 Hz, sends SET_SPEED in every tick and HEARTBEAT at 5 Hz;
+# the slave sends TELEMETRY at 50 Hz, HEARTBEAT at 5 Hz and LINK_STATS at 1 Hz.
+MASTER_TICK_HZ = 50
+MASTER_TX_HZ = (("SET_SPEED", 50), ("HEARTBEAT", 5))
+MASTER_RX_HZ = (("TELEMETRY", 50), ("HEARTBEAT", 5), ("LINK_STATS", 1))
+
+
+def master_load(costs, controller="pursuit", telemetry_bytes=None):
+    """Board us per second the master's main loop works at the link's rates, by item, and their total, from
+    {path: board us} (one end of the table): the tick of a goal's drive with `controller`, the frames it writes,
+    and each frame it receives (its bytes at rx_byte, then its handling; LINK_STATS charged as the simulator charges
+    it, master_rx_ACK). telemetry_bytes: TELEMETRY's wire length (None: the protocol's). Idle passes, and the
+    passes' own overhead, are left out, as the simulator leaves them out of the load."""
+    from common import messages as M
+
+    e = M.Encoder()
+    out = {"tick (%s), %d Hz" % (controller, MASTER_TICK_HZ): MASTER_TICK_HZ * costs["master_tick_" + controller]}
+    for name, hz in MASTER_TX_HZ:
+        out["tx %s, %d Hz" % (name, hz)] = hz * costs["master_tx_" + name]
+    for name, hz in MASTER_RX_HZ:
+        msg_id = getattr(M, name)
+        n = len(e.encode(msg_id, (0,) * len(M.FORMATS[msg_id][1:])))
+        if name == "TELEMETRY" and telemetry_bytes:
+            n = telemetry_bytes
+        path = "master_rx_" + name if "master_rx_" + name in costs else "master_rx_ACK"
+        out["rx %s (%d bytes), %d Hz" % (name, n, hz)] = hz * (n * costs["rx_byte"] + costs[path])
+    out["total"] = sum(out.values())
     return out
 
 

@@ -1,6 +1,7 @@
 # The board's CPU in the simulator: callbacks take it first, passes cost their calibrated board time, the slave
 # holds its budget at the rated top speed at the pessimistic end, a slower board misses deadlines, a reset under
-# master traffic comes back answering; and the cost table matches the firmware it was measured on.
+# master traffic comes back answering; and the cost table matches the firmware it was measured on (the slave's, the
+# master's and the shared code), has every path the simulator charges either board for, and scales each by its kind.
 import json
 
 import pytest
@@ -135,6 +136,63 @@ def test_the_cost_table_was_measured_on_this_firmware():
         "the firmware changed since sim/cpu_costs.json was measured: run `ddr bench --calibrate` on a quiet machine")
     central, pessimistic = board_costs("central"), board_costs("pessimistic")
     assert set(central) == set(pessimistic) and all(pessimistic[k] >= central[k] for k in central)
+
+
+def test_the_table_has_every_master_path_the_simulator_charges():
+    from master import follow
+    from sim import master_sim
+
+    ticks = {"master_tick_" + c for c in follow.FOLLOWERS}
+    charged = ({"master_pass_idle", "master_tick_idle", "rx_byte", "tx_ACK"} | ticks |
+               set(master_sim._RX_PATH.values()) | set(master_sim._TX_PATH.values()))
+    for end in ("central", "pessimistic"):
+        costs = board_costs(end)
+        assert charged <= set(costs), charged - set(costs)
+        assert all(costs[k] > 0 for k in charged - {"master_tick_idle"}), {k: costs[k] for k in charged}
+    assert ticks <= set(cpucal.FLOAT_PATHS)  # the position loop is float work: scaled by the float loops
+    with open(COSTS_FILE) as f:
+        detail = json.load(f)["detail_board_us"]["central"]
+    assert {k.rsplit("_", 1)[0] for k in detail} == ticks  # each controller timed on its drives
+
+
+def test_the_calibration_scales_each_path_by_its_kind():
+    ref = {"int_add": 0.03, "int_mul": 0.03, "int_div": 0.03, "float_add": 0.06, "float_mul": 0.06, "float_div": 0.06}
+    t = cpucal.table({"ref_us": ref, "unix_us": {"tick": 1.0, "master_tick_kanayama": 1.0, "master_tick_idle": 1.0,
+                                                 "master_rx_TELEMETRY": 1.0, "rx_GET_GAINS": -0.5},
+                      "detail_us": {"master_tick_kanayama_curve": 1.0}})
+    f = cpucal.factors(ref)
+    for end in ("central", "pessimistic"):
+        b = t["board_us"][end]
+        assert b["tick"] == b["master_tick_kanayama"] == t["detail_board_us"][end]["master_tick_kanayama_curve"] == \
+            round(f["float"][end], 1)
+        assert b["master_tick_idle"] == b["master_rx_TELEMETRY"] == round(f["int"][end], 1)
+        assert b["rx_GET_GAINS"] == 0.0 and b["store_save"] == cpucal.STORE_SAVE_US[end]
+
+
+def test_the_digest_covers_the_master_firmware(tmp_path):
+    import shutil
+
+    shutil.copytree(cpucal.ROOT / "firmware", tmp_path / "firmware",
+                    ignore=shutil.ignore_patterns("__pycache__", ".mypy_cache"))
+    before = cpucal.firmware_digest(tmp_path)
+    assert before == cpucal.firmware_digest()
+    for part in ("master", "slave", "common"):
+        f = sorted((tmp_path / "firmware" / part).glob("*.py"))[-1]
+        text = f.read_text()
+        f.write_text(text + "\n# changed\n")
+        assert cpucal.firmware_digest(tmp_path) != before, part
+        f.write_text(text)
+    assert cpucal.firmware_digest(tmp_path) == before
+
+
+def test_the_master_load_adds_up_at_the_link_rates():
+    costs = board_costs("central")
+    load = cpucal.master_load(costs, "pursuit", telemetry_bytes=40)
+    assert load["total"] == pytest.approx(sum(v for k, v in load.items() if k != "total"))
+    assert load["tick (pursuit), 50 Hz"] == pytest.approx(50 * costs["master_tick_pursuit"])
+    assert load["rx TELEMETRY (40 bytes), 50 Hz"] == pytest.approx(
+        50 * (40 * costs["rx_byte"] + costs["master_rx_TELEMETRY"]))
+    assert "rx TELEMETRY (35 bytes), 50 Hz" in cpucal.master_load(costs)  # the protocol's length
 
 
 def test_the_board_receives_in_bursts_as_its_rx_interrupt_moves_the_fifo():
