@@ -13,7 +13,7 @@ import math
 from master.odometry import wrap
 
 FOLLOWERS = ("p", "pd", "pursuit", "kanayama")
-_SEARCH = 12  # segments searched ahead for the nearest point each tick (the robot moves < 1 segment per tick)
+_SEARCH = 4  # segments searched ahead for the nearest point each tick: the robot moves at most 2.8 cm (1.4 segments) a tick, and each segment searched costs the board about 0.25 ms
 
 
 class DriveLeg:

@@ -71,24 +71,34 @@ class SlaveLink:
             self.frames_lost += (seq - self._seq - 1) & 0xFF
         self._seq = seq
         if msg_id == M.TELEMETRY:  # 50 Hz: read in place, no tuple (the payload starts at body[4])
-            t_ms = M.u16(body, 4) | (M.u16(body, 6) << 16)  # masked to 30 bits by the slave: a small int
+            # fields read inline (a helper call costs the board about 25 us, and there are eleven): little-endian,
+            # the i16s sign-extended by hand
+            t_ms = body[4] | (body[5] << 8) | (body[6] << 16) | (body[7] << 24)  # 30 bits (the slave masks it)
             if t_ms < self.t_ms:
                 self.reboots += 1
             self.t_ms = t_ms
             sp = self.setpoint
-            sp[0] = M.i16(body, 8) * 0.01
-            sp[1] = M.i16(body, 10) * 0.01
+            v = body[8] | (body[9] << 8)
+            sp[0] = (v - 65536 if v & 0x8000 else v) * 0.01
+            v = body[10] | (body[11] << 8)
+            sp[1] = (v - 65536 if v & 0x8000 else v) * 0.01
             w = self.speed
-            w[0] = M.i16(body, 12) * 0.01
-            w[1] = M.i16(body, 14) * 0.01
-            c_l = M.u16(body, 16) | (M.i16(body, 18) << 16)
-            c_r = M.u16(body, 20) | (M.i16(body, 22) << 16)
+            v = body[12] | (body[13] << 8)
+            w[0] = (v - 65536 if v & 0x8000 else v) * 0.01
+            v = body[14] | (body[15] << 8)
+            w[1] = (v - 65536 if v & 0x8000 else v) * 0.01
+            hi = body[19]
+            c_l = body[16] | (body[17] << 8) | (body[18] << 16) | ((hi - 256 if hi & 0x80 else hi) << 24)
+            hi = body[23]
+            c_r = body[20] | (body[21] << 8) | (body[22] << 16) | ((hi - 256 if hi & 0x80 else hi) << 24)
             c = self.count
             c[0] = c_l
             c[1] = c_r
             d = self.duty
-            d[0] = M.i16(body, 24)
-            d[1] = M.i16(body, 26)
+            v = body[24] | (body[25] << 8)
+            d[0] = v - 65536 if v & 0x8000 else v
+            v = body[26] | (body[27] << 8)
+            d[1] = v - 65536 if v & 0x8000 else v
             self.mode = body[28]
             self.flags = body[29]
             self.heard_ms = self.clock.ticks_ms()

@@ -504,6 +504,10 @@ def cmd_bench(args):
         from ddr import cpucal
 
         result = cpucal.measure()
+        if args.master_only:
+            from sim.cpu import load_table
+
+            result = cpucal.keep_slave(result, load_table())
         path = cpucal.write(result)
         print("wrote %s (factors: %s)" % (path, result["factor"]))
         print_table([{"path": k, "unix_us": result["unix_us"].get(k), "central_us": v,
@@ -661,6 +665,9 @@ def build_parser():
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--calibrate", action="store_true",
                        help="re-measure the firmware's CPU costs and rewrite sim/cpu_costs.json (docs/cpu.md)")
+    bench.add_argument("--master-only", action="store_true",
+                       help="with --calibrate: keep the slave's figures on record, re-measure only the master's "
+                       "(docs/cpu.md, 'Calibration across machines')")
     bench.set_defaults(func=cmd_bench)
     return p
 

@@ -123,6 +123,35 @@ def master_load(costs, controller="pursuit", telemetry_bytes=None):
     return out
 
 
+def keep_slave(result, existing):
+    """`result` (a fresh calibration) with the slave's paths of `existing` (the table on record) kept: the
+    master's figures from this machine, the slave's from the machine its budget was established on. The same
+    calibration on different machines has put the slave's int paths 1.3-1.7x apart (docs/cpu.md, "Calibration
+    across machines"), so a master-only change must not move the slave's budget."""
+    out = dict(result)
+    out["board_us"] = {}
+    for end in ("central", "pessimistic"):
+        b = dict(result["board_us"][end])
+        for k, v in existing["board_us"][end].items():
+            if not k.startswith("master_"):
+                b[k] = v
+        out["board_us"][end] = dict(sorted(b.items()))
+    out["unix_us_this_machine"] = dict(result["unix_us"])
+    unix = dict(result["unix_us"])
+    for k, v in existing["unix_us"].items():
+        if not k.startswith("master_"):
+            unix[k] = v
+    out["unix_us"] = dict(sorted(unix.items()))
+    out["slave_basis"] = existing.get("slave_basis") or {
+        "factor": existing["factor"], "reference_unix_us": existing["reference_unix_us"],
+        "firmware_digest": existing["firmware_digest"]}
+    out["slave_basis"]["about"] = (
+        "The slave's paths (all but master_*) are those of an earlier calibration (these factors and reference "
+        "loops, at this firmware digest); the master's were timed with the factors above. docs/cpu.md, "
+        "'Calibration across machines'.")
+    return out
+
+
 def write(result, path=TABLE):
     Path(path).write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
     return path
