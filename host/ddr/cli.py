@@ -159,7 +159,8 @@ def _robot_run(args, awc, controller):
     motors = models.load_model(args.model) if args.model else None
     cfg = _sim_config(args, models.load_gains(args.gains) if args.gains else None)
     mcfg = {"w_max_rad_s": args.w_max} if args.w_max is not None else None
-    return robotrun.run(_robot_setup(args), awc, controller, args.seed, cfg, mcfg, motors, cpu=args.cpu,
+    geometry = {"radius_mismatch": args.radius_mismatch} if args.radius_mismatch else None
+    return robotrun.run(_robot_setup(args), awc, controller, args.seed, cfg, mcfg, motors, geometry, cpu=args.cpu,
                         cpu_factor=args.cpu_factor)
 
 
@@ -181,7 +182,7 @@ def cmd_sim_run(args):
 
     _check_outputs(args)
     robot_only = [f for f in ("goal", "file", "controller", "corner_deg", "corners", "radius", "size", "w_max")
-                  if getattr(args, f) is not None]
+                  if getattr(args, f) is not None] + (["radius_mismatch"] if args.radius_mismatch else [])
     if args.scenario in robotrun.SCENARIOS:
         if args.target is not None:
             raise DdrError("--target is for the velocity-step scenario")
@@ -544,6 +545,9 @@ def build_parser():
                      "(default: stop for points, round for zigzag and path)")
     run.add_argument("--radius", type=POSITIVE, help="circle radius, m (default 0.5)")
     run.add_argument("--size", type=POSITIVE, help="lemniscate size a, m (default 0.3)")
+    run.add_argument("--radius-mismatch", type=FINITE, default=0.0, metavar="FRACTION",
+                     help="robot scenarios: the simulated right wheel (1 + F/2) and left (1 - F/2) times the radius the "
+                     "master believes, e.g. 0.02 (default 0: the robot as configured)")
     run.add_argument("--w-max", type=POSITIVE, help="robot scenarios: the master's wheel-speed bound, rad/s (default: "
                      "the slave's rated 40, or what the motor model reaches at full duty where lower; above that "
                      "the position loop asks for more than the wheels give, the anti-windup's regime)")
@@ -588,6 +592,7 @@ def build_parser():
         cmp_.add_argument(a, help="as for sim run", **kw)
     cmp_.add_argument("--corners", choices=("stop", "round"), help="as for sim run")
     cmp_.add_argument("--w-max", type=POSITIVE, help="as for sim run")
+    cmp_.add_argument("--radius-mismatch", type=FINITE, default=0.0, metavar="FRACTION", help="as for sim run")
     cmp_.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (from ddr sysid)")
     cmp_.add_argument("--controller", choices=("p", "pd", "pursuit", "kanayama"), help="only this follower")
     cmp_.add_argument("--seed", type=SEED, default=0)

@@ -150,3 +150,18 @@ def test_the_master_commands_only_within_the_wheel_bound():
         sim.run(0.02)
         top = max(top, abs(sim.node._wheels[0]), abs(sim.node._wheels[1]))
     assert top <= sim.node.w_max + 1e-9
+
+
+def test_odometry_follows_the_true_pose_and_a_radius_mismatch_shows_in_it():
+    from master import paths
+
+    for mismatch, low, high in ((0.0, 0.0, 0.01), (0.02, 0.05, 1.0)):
+        sim = armed(geometry={"radius_mismatch": mismatch})
+        node = sim.node
+        node.go(node.planner.curve(node.pose(), paths.circle(0.5, laps=3.0), "circle"))
+        sim.run(20.0, until=lambda s: s.node.goal is None)
+        assert node.mode == N.ARMED, MASTER_MODES[node.mode]
+        sim.run(0.3)
+        x, y, _ = node.pose()
+        err = math.hypot(x - sim.x, y - sim.y)
+        assert low <= err < high, (mismatch, err)  # three laps: 9.4 m of counts integrated
