@@ -66,7 +66,7 @@ def merged(overrides):
     _check(cfg, "encoder_lines", 1, 100000)
     _check(cfg, "w_max_rad_s", 1.0, 100.0)
     _check(cfg, "wheel_accel_rad_s2", 1.0, 5000.0)
-    _check(cfg, "loop_hz", 10, 100)
+    _check(cfg, "loop_hz", 10, 50)  # faster is more than the board's CPU can run (docs/cpu.md)
     _check(cfg, "ttl_ms", 20, 300)
     _check(cfg, "latency_s", 0.0, 0.3)
     _check(cfg, "lookahead_m", 0.01, 2.0)

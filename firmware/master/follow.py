@@ -10,10 +10,16 @@
 # robot turned by pi. The node then scales (v, w) onto the wheel-speed bound keeping the curvature.
 import math
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(x):  # type: ignore[misc]
+        return x
+
 from master.odometry import wrap
 
 FOLLOWERS = ("p", "pd", "pursuit", "kanayama")
-_SEARCH = 4  # segments searched ahead for the nearest point each tick: the robot moves at most 2.8 cm (1.4 segments) a tick, and each segment searched costs the board about 0.25 ms
+_SEARCH = const(4)  # segments searched ahead for the nearest point each tick: the robot moves at most 2.8 cm (1.4 segments) a tick, and each segment searched costs the board about 0.25 ms
 
 
 class DriveLeg:

@@ -18,10 +18,10 @@ except ImportError:  # CPython
 from common import messages as M
 from master import config as config_mod
 from master.follow import Follower
-from master.goal import DONE, Planner
+from master.goal import DONE, STUCK, Planner
 from master.kinematics import Geometry
 from master.odometry import Odometry
-from master.slave_link import ACKED, PENDING, SlaveLink
+from master.slave_link import ACKED, PENDING, REFUSED, SlaveLink
 
 # master modes (their names live with the host tools: ddr.protocol.MASTER_MODES, MASTER_FAULTS)
 BOOT = 0
@@ -39,6 +39,7 @@ F_SLAVE_RESET = 4  # the slave rebooted under us
 F_REFUSED = 5  # the slave refused a mode change
 F_NO_ACK = 6  # a mode change went unanswered
 F_CRASH = 7  # the master's loop raised
+F_STUCK = 8  # a leg of the goal made no progress for 3 s (goal.py)
 LOST_MS = 200  # ten telemetry frames missed
 _HEARTBEAT_TICKS = const(10)  # 5 Hz at 50 Hz
 
@@ -56,7 +57,7 @@ class MasterNode:
         self.odometry.set_limit(self.w_max, 0.02)
         self.follower = Follower(cfg, self.geometry, self.w_max, cfg["wheel_accel_rad_s2"])
         self.planner = Planner(self.geometry, self.w_max, cfg["wheel_decel_rad_s2"], cfg["corner_radius_m"])
-        self.link = SlaveLink(uart, clock, self.odometry.update)
+        self.link = SlaveLink(uart, clock, self.odometry.update, self.odometry.resync)
         self.period_us = 1000000 // cfg["loop_hz"]
         self.dt = 1.0 / cfg["loop_hz"]
         self._next = clock.ticks_add(clock.ticks_us(), self.period_us)
@@ -111,14 +112,14 @@ class MasterNode:
         self.goal = None
         self._estop = 3  # sent in the next three ticks: a lost frame must not lose the stop
         self.mode = ESTOP
+        self.fault = F_NONE  # an operator's stop, not a fault of its own
         return M.OK
 
     def clear(self):
         """After a fault or an ESTOP: back through BOOT (the slave is disarmed, ESTOP released)."""
         if self.mode != FAULT and self.mode != ESTOP:
             return M.BAD_STATE
-        self._estop = 0
-        self.fault = F_NONE
+        self.fault = F_NONE  # (ESTOP frames still due go out first: BOOT waits for them)
         self.mode = BOOT
         self._boot_step = 0
         self._clearing = True
@@ -183,7 +184,7 @@ class MasterNode:
             w[1] = 0.0
         if self._estop > 0:
             self._estop -= 1
-            link.uart.write(link.tx.encode(M.ESTOP, (0,)))
+            link.send_estop()
         elif not link.flush() and link.mode == M.ARMED and self.mode != IDLE and self.mode != BOOT:
             # zeros in FAULT: the slave may still hear us even if we no longer hear it
             link.send_speed(int(w[0] * 100.0), int(w[1] * 100.0), self.cfg["ttl_ms"])
@@ -215,7 +216,7 @@ class MasterNode:
     def _boot(self):
         """Bring the slave to a known state: heard, DISARMED, its decode mode read (it may have been running)."""
         link = self.link
-        if link.mode < 0 or link.age_ms() > LOST_MS or link.busy():
+        if link.mode < 0 or link.age_ms() > LOST_MS or link.busy() or self._estop > 0:
             return
         if self._boot_step == 0:
             if link.mode == M.ESTOPPED and not self._clearing:
@@ -249,7 +250,7 @@ class MasterNode:
         if link.req_state == PENDING:
             return
         if link.req_state != ACKED:
-            self._fail(F_REFUSED if link.req_state == 2 else F_NO_ACK)
+            self._fail(F_REFUSED if link.req_state == REFUSED else F_NO_ACK)
             return
         if want == M.ARMED and self.mode == IDLE:
             self.mode = ARMED
@@ -266,10 +267,15 @@ class MasterNode:
             self._wheels[0] = 0.0
             self._wheels[1] = 0.0
             return
-        if goal.step(self.follower, o.x, o.y, o.theta, meas[0], meas[1], self.dt, body) == DONE:
+        r = goal.step(self.follower, o.x, o.y, o.theta, meas[0], meas[1], self.dt, body)
+        if r == DONE:
             self.goal = None
             self.goals_done += 1
             self.mode = ARMED
+            body[0] = 0.0
+            body[1] = 0.0
+        elif r == STUCK:
+            self._fail(F_STUCK)
             body[0] = 0.0
             body[1] = 0.0
         v = body[0]

@@ -3,7 +3,10 @@
 # The heading is a function of the two integer count totals alone (theta0 + (k_r C_r - k_l C_l) / L), so it never
 # drifts by rounding however long the run; x and y take one exact-arc step per telemetry frame (the chord of the arc
 # the wheels drove, at the mean heading). Counts stay Python ints (small ints on the board up to 2**30: 2.7 million
-# wheel turns at x1), so the ESP8266's 30-bit floats only ever carry one step's increment.
+# wheel turns at x1). x and y are kept as whole 10-um steps (ints: 10.7 km either way) plus a float remainder under
+# one step, so the ESP8266's 30-bit floats (22 bits of mantissa) only ever carry one frame's increment: summed
+# into a float, position would drift by about 2 cm per 100 m driven.
+_Q = 100000.0  # position steps per metre
 import math
 
 
@@ -11,8 +14,12 @@ class Odometry:
     def __init__(self, geometry, counts_per_rev):
         self.geometry = geometry
         self.set_counts_per_rev(counts_per_rev)
-        self.x = 0.0  # m
+        self.x = 0.0  # m (read-only: _xq / _Q + _xr)
         self.y = 0.0  # m
+        self._xq = 0  # whole steps of 1 / _Q m
+        self._yq = 0
+        self._xr = 0.0  # the rest, m
+        self._yr = 0.0
         self.theta = 0.0  # rad, unwrapped (cos/sin take it as is)
         self._theta0 = 0.0
         self._c_l = 0  # counts since the pose was set
@@ -34,6 +41,10 @@ class Odometry:
         self.max_step = int(4.0 * w_max * frame_s * self.cpr / (2.0 * math.pi)) + 64
 
     def set_pose(self, x, y, theta):
+        self._xq = int(x * _Q)
+        self._yq = int(y * _Q)
+        self._xr = x - self._xq / _Q
+        self._yr = y - self._yq / _Q
         self.x = x
         self.y = y
         self._theta0 = theta
@@ -70,8 +81,16 @@ class Odometry:
         # chord of the arc: ds * sin(h) / h at the mean heading (exact for constant wheel speeds over the step)
         f = 1.0 - h * h / 6.0 if -1e-3 < h < 1e-3 else math.sin(h) / h
         mid = old + h
-        self.x += ds * f * math.cos(mid)
-        self.y += ds * f * math.sin(mid)
+        r = self._xr + ds * f * math.cos(mid)
+        q = int(r * _Q)  # whole steps move into the int: the float keeps less than one step
+        self._xq += q
+        self._xr = r - q / _Q
+        self.x = self._xq / _Q + self._xr
+        r = self._yr + ds * f * math.sin(mid)
+        q = int(r * _Q)
+        self._yq += q
+        self._yr = r - q / _Q
+        self.y = self._yq / _Q + self._yr
         self.theta = new
         self.updates += 1
 

@@ -9,7 +9,7 @@
 import math
 from array import array
 
-MAX_POINTS = 128  # vertices in one path: 4 float arrays (5 with waypoint speeds), 2 KB of RAM (docs/memory.md)
+MAX_POINTS = 100  # vertices in one path: 4 float arrays (5 with waypoint speeds), 1.6 KB of RAM (docs/memory.md)
 STEP_M = 0.02  # sampling of the generated curves
 
 
@@ -206,6 +206,8 @@ def rounded(xs, ys, radius, step=STEP_M):
     most 45 % of the way along a leg): a path a wheel-speed-bounded robot can follow without stopping. Arcs are
     sampled every `step` (coarser if the whole would not fit in MAX_POINTS)."""
     n = len(xs)
+    if n < 2 or n != len(ys):
+        raise ValueError("a path needs at least 2 vertices")
     if n < 3 or radius <= 0.0:
         return Path(xs, ys)
     total = 0.0  # arc length of all the arcs, to size the sampling
@@ -259,6 +261,8 @@ def _corner(xs, ys, i, radius):
     bx, by = xs[i + 1] - xs[i], ys[i + 1] - ys[i]
     la = dist(ax, ay)
     lb = dist(bx, by)
+    if la < 1e-4 or lb < 1e-4:
+        raise ValueError("a path's consecutive vertices must be at least 0.1 mm apart")
     ax, ay, bx, by = ax / la, ay / la, bx / lb, by / lb
     turn = math.atan2(ax * by - ay * bx, ax * bx + ay * by)
     if abs(turn) < 1e-3:

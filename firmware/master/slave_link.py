@@ -5,15 +5,22 @@
 # odometry's input and the link's pulse; a gap in its sequence numbers is counted. docs/protocol.md has the frames.
 import struct
 
+try:
+    from micropython import const
+except ImportError:  # CPython
+    def const(x):  # type: ignore[misc]
+        return x
+
 from common import frame
 from common import messages as M
 
-_RX_BYTES_PER_PASS = 16  # bytes read per pass, one at a time: the ESP8266's UART.any() says only 0 or 1, and
+_RX_BYTES_PER_PASS = const(16)  # bytes read per pass, one at a time: the ESP8266's UART.any() says only 0 or 1, and
 #                          readinto() asked for more than is waiting holds the loop for a 1 ms gap
-_RETRY_TICKS = 5  # an ACK not back within this many ticks: the request goes again
-_TRIES = 3
+_RETRY_TICKS = const(5)  # an ACK not back within this many ticks: the request goes again
+_TRIES = const(3)
 _SET_SPEED_FMT = M.FORMATS[M.SET_SPEED]
 _HEARTBEAT_FMT = M.FORMATS[M.HEARTBEAT]
+_ESTOP_FMT = M.FORMATS[M.ESTOP]
 
 # request outcomes
 PENDING = 0
@@ -23,10 +30,11 @@ TIMED_OUT = 3
 
 
 class SlaveLink:
-    def __init__(self, uart, clock, on_telemetry):
+    def __init__(self, uart, clock, on_telemetry, on_reboot=None):
         self.uart = uart
         self.clock = clock
         self._on_telemetry = on_telemetry  # f(count_l, count_r): the odometry's update
+        self._on_reboot = on_reboot  # f(): the slave restarted (its counts begin again at 0)
         self.tx = M.Encoder()
         self.parser = frame.Parser(self._on_frame, M.SCHEMAS, M.SIZES)
         self._one = bytearray(1)
@@ -45,6 +53,7 @@ class SlaveLink:
         self.heard_ms = clock.ticks_ms()  # last valid telemetry
         self.telemetry = 0
         self.frames_lost = 0  # frames from the slave missing by their sequence numbers
+        self.duplicates = 0  # frames that came twice (the same sequence number again)
         self.reboots = 0  # the slave's clock went backwards: it restarted
         self._seq = -1
         # the request in flight
@@ -67,6 +76,9 @@ class SlaveLink:
 
     def _on_frame(self, msg_id, seq, flags, body, n):
         # every frame from the slave shares one sequence space: a gap in it is a frame lost on the way
+        if seq == self._seq:
+            self.duplicates += 1
+            return  # a repeat of the frame just handled: nothing new in it
         if self._seq >= 0:
             self.frames_lost += (seq - self._seq - 1) & 0xFF
         self._seq = seq
@@ -76,6 +88,8 @@ class SlaveLink:
             t_ms = body[4] | (body[5] << 8) | (body[6] << 16) | (body[7] << 24)  # 30 bits (the slave masks it)
             if t_ms < self.t_ms:
                 self.reboots += 1
+                if self._on_reboot is not None:
+                    self._on_reboot()  # before these counts are integrated: they start again from 0
             self.t_ms = t_ms
             sp = self.setpoint
             v = body[8] | (body[9] << 8)
@@ -167,6 +181,11 @@ class SlaveLink:
         tx = self.tx
         struct.pack_into(_SET_SPEED_FMT, tx.payload, 0, left_crad, right_crad, ttl_ms)
         self.uart.write(tx.finish(M.SET_SPEED))
+
+    def send_estop(self):
+        tx = self.tx
+        struct.pack_into(_ESTOP_FMT, tx.payload, 0, 0)
+        self.uart.write(tx.finish(M.ESTOP))
 
     def send_heartbeat(self, uptime_ms, mode, status, last_err):
         tx = self.tx

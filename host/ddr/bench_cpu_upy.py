@@ -386,16 +386,20 @@ class Master:
         ticks_ms = time.ticks_ms
         poll = node.poll
 
+        g = goal if goal is not None else _NoGoal()
+
         def ticks(n, _):
             for _ in range(n):
                 node._next = ticks_us()  # due now
                 link.heard_ms = ticks_ms()  # the slave just heard (no telemetry comes meanwhile)
+                g._stall = 0.0  # the robot stands still while a tick is timed: not a stall to act on
                 poll()
 
         def loop_only(n, _):
             for _ in range(n):
                 node._next = ticks_us()
                 link.heard_ms = ticks_ms()
+                g._stall = 0.0
 
         leg = goal.leg() if goal is not None else None
 
@@ -429,6 +433,10 @@ class Master:
         return t - best(loop_only, _TICKS)
 
 
+class _NoGoal:
+    _stall = 0.0
+
+
 def master_streams(k=40):
     """What the master receives, built before the heap is cut up: k TELEMETRY frames (the wheels forward, then back,
     so that the stream's end joins its start and every frame moves the pose), k HEARTBEATs, and an ACK to SET_MODE
@@ -448,7 +456,12 @@ def master_rx(node, out, streams):
     odo = node.odometry
     odo.resync()  # the stream's counts are the reference from its first frame on
     heard, jumps, updates = link.telemetry, odo.jumps, odo.updates
-    out["master_rx_TELEMETRY"] = pump_cost(link.parser, tlm, k) - len(tlm) // k * out["rx_byte"]
+    on_reboot = link._on_reboot
+    link._on_reboot = None  # the repeated stream's clock goes back at each repeat: not a reboot to act on here
+    try:
+        out["master_rx_TELEMETRY"] = pump_cost(link.parser, tlm, k) - len(tlm) // k * out["rx_byte"]
+    finally:
+        link._on_reboot = on_reboot
     n = 20 * REPEAT * k  # frames pump_cost fed
     if link.telemetry - heard != n or odo.jumps != jumps or odo.updates - updates != n - 1:
         raise RuntimeError("master calibration: TELEMETRY not taken as meant (%d of %d read, %d jumps)"

@@ -112,7 +112,7 @@ def _check_gains(args, cfg):
             from None
 
 
-ROBOT_COLUMNS = ["scenario", "awc", "controller", "duration_s", "time_ratio", "rms_error_m", "max_error_m",
+ROBOT_COLUMNS = ["scenario", "awc", "controller", "reached", "duration_s", "time_ratio", "rms_error_m", "max_error_m",
                  "final_error_m", "corner_overshoot_m", "saturated_fraction", "odometry_error_m"]
 
 
@@ -125,8 +125,8 @@ def _robot_setup(args):
             goal = tuple(float(v) for v in args.goal.split(","))
         except ValueError:
             raise DdrError("--goal takes X_M,Y_M or X_M,Y_M,HEADING_RAD, not %r" % args.goal) from None
-        if len(goal) not in (2, 3) or not all(abs(v) < 1e3 for v in goal):
-            raise DdrError("--goal takes X_M,Y_M or X_M,Y_M,HEADING_RAD within 1000 m, not %r" % args.goal)
+        if len(goal) not in (2, 3) or not all(abs(v) < 1e3 for v in goal):  # (NaN fails this too)
+            raise DdrError("--goal takes X_M,Y_M or X_M,Y_M,HEADING_RAD, finite and within 1000 m, not %r" % args.goal)
         if args.scenario != "point":
             raise DdrError("--goal is for the point scenario")
     waypoints = speeds = None
@@ -141,8 +141,18 @@ def _robot_setup(args):
         if len(waypoints) > paths.MAX_POINTS:
             raise DdrError("%s: %d waypoints, the master holds at most %d" % (args.file, len(waypoints),
                                                                               paths.MAX_POINTS))
+        if abs(waypoints).max() > 1e3:
+            raise DdrError("%s: waypoints must lie within 1000 m of the origin" % args.file)
+        if speeds is not None and speeds.min() < 0.02:
+            raise DdrError("%s: v_m_s must be at least 0.02 m/s (the slowest the master creeps)" % args.file)
     elif args.scenario == "path":
         raise DdrError("the path scenario needs --file WAYPOINTS.csv (columns x_m,y_m and optionally v_m_s)")
+    for flag, value, scenarios in (("--corner-deg", args.corner_deg, ("zigzag",)),
+                                   ("--corners", args.corners, ("points", "zigzag", "path")),
+                                   ("--radius", args.radius, ("circle",)), ("--size", args.size, ("lemniscate",))):
+        if value is not None and args.scenario not in scenarios:
+            raise DdrError("%s is for the %s scenario%s" % (flag, " and ".join(scenarios), "s" if len(scenarios) > 1
+                                                                else ""))
     return robotrun.Setup(args.scenario, goal=goal, waypoints=waypoints, speeds=speeds, corner_deg=args.corner_deg,
                           through=_through(args), radius=args.radius, size=args.size)
 
@@ -173,6 +183,49 @@ def _check_outputs(args):
             folder = os.path.dirname(os.path.abspath(path))
             if not os.path.isdir(folder):
                 raise DdrError("cannot write %s: no folder %s" % (path, folder))
+            if os.path.isdir(path):
+                raise DdrError("cannot write %s: it is a folder" % path)
+    plot = getattr(args, "plot", None)
+    if plot:
+        from ddr import plot as plot_mod
+
+        kinds = plot_mod.image_types()
+        ext = os.path.splitext(plot)[1].lower().lstrip(".")
+        if ext not in kinds:
+            raise DdrError("cannot write the plot %s: the file name must end in one of .%s" % (
+                plot, ", .".join(sorted(kinds))))
+
+
+def _write_outputs(args, trace, plot_fn, plot_args):
+    """The plot, then the CSV; if either fails, neither is left behind."""
+    import os
+
+    written = []
+    try:
+        if args.plot:
+            _plot(plot_fn, *plot_args)
+            written.append(args.plot)
+        if args.csv:
+            try:
+                trace.write_csv(args.csv)
+            except OSError as exc:
+                raise DdrError("cannot write %s: %s" % (args.csv, exc.strerror)) from None
+    except DdrError:
+        for path in written + ([args.csv] if args.csv else []):
+            try:
+                os.remove(path)
+            except OSError:
+                pass
+        raise
+
+
+def _reached(*results):
+    """0, or 1 with a line on stderr naming the runs whose goal did not end as planned."""
+    missed = [r for r in results if not r["reached"]]
+    for r in missed:
+        sys.stderr.write("ddr: %s (%s, %s): the goal was not reached: master %s, fault %s\n" % (
+            r["scenario"], r["awc"], r["controller"], r["master_mode"], r["master_fault"]))
+    return 1 if missed else 0
 
 
 def cmd_sim_run(args):
@@ -187,21 +240,15 @@ def cmd_sim_run(args):
         if args.target is not None:
             raise DdrError("--target is for the velocity-step scenario")
         result, trace, ref = _robot_run(args, args.awc, args.controller)
-        if args.csv:
-            try:
-                trace.write_csv(args.csv)
-            except OSError as exc:
-                raise DdrError("cannot write %s: %s" % (args.csv, exc.strerror)) from None
-        if args.plot:
-            from ddr import plot
+        from ddr import plot
 
-            _plot(plot.tracking_comparison, [(args.awc, result, trace, ref)], args.plot,
-                  "%s, %s, anti-windup %s" % (args.scenario, result["controller"], args.awc))
+        _write_outputs(args, trace, plot.tracking_comparison, ([(args.awc, result, trace, ref)], args.plot,
+                       "%s, %s, anti-windup %s" % (args.scenario, result["controller"], args.awc)))
         if args.json:
             print(to_json(result))
         else:
             print_table([result], ROBOT_COLUMNS)
-        return 0
+        return _reached(result)
     if robot_only:
         raise DdrError("--%s is for the robot scenarios (%s)" % (robot_only[0].replace("_", "-"),
                                                                  ", ".join(robotrun.SCENARIOS)))
@@ -209,15 +256,9 @@ def cmd_sim_run(args):
     cfg = _sim_config(args, models.load_gains(args.gains) if args.gains else None)
     result, trace = simrun.run(args.scenario, args.awc, args.target, args.seed, cfg, motors, cpu=args.cpu,
                                cpu_factor=args.cpu_factor)
-    if args.csv:
-        try:
-            trace.write_csv(args.csv)
-        except OSError as exc:
-            raise DdrError("cannot write %s: %s" % (args.csv, exc.strerror)) from None
-    if args.plot:
-        from ddr import plot
+    from ddr import plot
 
-        _plot(plot.velocity_comparison, [(args.awc, result, trace)], args.plot, args.scenario)
+    _write_outputs(args, trace, plot.velocity_comparison, ([(args.awc, result, trace)], args.plot, args.scenario))
     if args.json:
         print(to_json(result))
     else:
@@ -241,7 +282,7 @@ def cmd_sim_compare(args):
         print(to_json(rows))
     else:
         print_table(rows, ROBOT_COLUMNS)
-    return 0
+    return _reached(*rows)
 
 
 def cmd_sim_demo(args):
@@ -677,8 +718,22 @@ def build_parser():
     return p
 
 
+def _join_goal(argv):
+    """`--goal -1,0` as `--goal=-1,0`: argparse takes a value that starts with '-' for an option."""
+    out = []
+    i = 0
+    while i < len(argv):
+        if argv[i] == "--goal" and i + 1 < len(argv) and argv[i + 1].startswith("-") and "," in argv[i + 1]:
+            out.append("--goal=" + argv[i + 1])
+            i += 2
+            continue
+        out.append(argv[i])
+        i += 1
+    return out
+
+
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_join_goal(list(sys.argv[1:] if argv is None else argv)))
     try:
         return args.func(args)
     except DdrError as exc:

@@ -9,6 +9,13 @@ from ddr.hwmodel import static_speed  # noqa: E402
 from ddr.tracking import cross_track  # noqa: E402
 
 
+def image_types():
+    """The file extensions the plots can be written as (png, pdf, svg, ...)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    return set(FigureCanvasAgg.get_supported_filetypes())
+
+
 def velocity_comparison(runs, path, title):
     """runs: list of (label, result, trace). Wheel speed and duty of the left wheel, one line per run."""
     fig, (ax_w, ax_u) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))

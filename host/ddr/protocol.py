@@ -25,7 +25,8 @@ NAMES = {
 RESULTS = ("OK", "BAD_ARG", "BAD_STATE", "UNSUPPORTED", "BUSY")
 # the master's modes and fault reasons (master/node.py's numbers: the board carries only those)
 MASTER_MODES = ("BOOT", "IDLE", "ARMED", "RUNNING", "FAULT", "ESTOP")
-MASTER_FAULTS = ("none", "slave lost", "slave failsafe", "slave estop", "slave reset", "refused", "no ack", "crash")
+MASTER_FAULTS = ("none", "slave lost", "slave failsafe", "slave estop", "slave reset", "refused", "no ack", "crash",
+                 "stuck")
 
 
 def name(msg_id):

@@ -1,6 +1,8 @@
 # `ddr sim run point|points|circle|lemniscate|zigzag|path`: the whole robot in the simulator following a goal, and
 # its trace turned into the result JSON (ddr.tracking has the metrics, docs/tracking.md their definitions).
 import math
+import os
+import tempfile
 
 import numpy as np
 
@@ -19,6 +21,11 @@ CIRCLE_R = 0.5
 LEMNISCATE_A = 0.3
 ZIGZAG = {"legs": 4, "leg_m": 0.5, "corner_deg": 90.0}
 BOOT_S = 3.0  # the master is given this long to find the slave and arm it
+MAX_RUN_S = 120.0  # simulated seconds a goal may take at its lower bound (the simulator runs at ~20x here)
+# The motors the slave's default gains are safe on (firmware/slave/config.py: K and tau within 1.5x of the
+# placeholder); outside it the gains must come from `ddr tune` for that model.
+K_RANGE = (0.037, 0.083)
+TAU_RANGE = (0.067, 0.15)
 
 
 class Setup:
@@ -51,7 +58,7 @@ def _plan(node, setup, pose):
     elif sc == "points":
         pts = setup.waypoints if setup.waypoints is not None else np.array(SQUARE)
         goal = planner.points(pose, list(pts[:, 0]), list(pts[:, 1]), stop=not setup.through)
-        xy = np.vstack([[x0, y0], pts])
+        xy = _distinct(np.vstack([[x0, y0], pts]))
         ref = {"kind": "path", "xy": xy, "corners": list(range(1, len(xy) - 1)), "goal": tuple(pts[-1])}
     elif sc in ("circle", "lemniscate"):
         if sc == "circle":
@@ -84,28 +91,56 @@ def _plan(node, setup, pose):
 def run(setup, awc="static", controller=None, seed=0, slave_config=None, master_config=None, motors=None,
         geometry=None, cpu="central", cpu_factor=1.0, uart_faults=None, timeout_s=None):
     """Returns (result dict, trace, reference)."""
-    from master import node as node_mod
-    from sim.robot_sim import RobotSim, true_geometry
-    from sim.slave_sim import Starved
+    from sim.robot_sim import RobotSim
 
     scfg = dict(slave_config or {})
     scfg["awc"] = awc
     mcfg = dict(master_config or {})
+    check_motors(motors, scfg)
     if "w_max_rad_s" not in mcfg:
         mcfg["w_max_rad_s"] = wheel_bound(motors)
+        if mcfg["w_max_rad_s"] < 1.0:
+            raise DdrError("the motor model reaches only %.2g rad/s at full duty: nothing to drive with" % (
+                mcfg["w_max_rad_s"]))
+    if motors and "wheel_accel_rad_s2" not in mcfg:
+        mcfg.update(profile_accel(motors))
     if controller is not None:
         mcfg["controller"] = controller
     pose = (0.0, 0.0, 0.0)
     if setup.scenario == "path" and setup.waypoints is not None:
         xy = setup.waypoints
         pose = (float(xy[0, 0]), float(xy[0, 1]), math.atan2(xy[1, 1] - xy[0, 1], xy[1, 0] - xy[0, 0]))
-    elif setup.scenario == "zigzag":
-        pose = (0.0, 0.0, 0.0)
+    with tempfile.TemporaryDirectory(prefix="ddr-robot-") as tmp:
+        store = os.path.join(tmp, "slave.json")
+        _store_settings(store, scfg)  # the slave boots with them, as a board does from its settings file
+        try:
+            sim = RobotSim(master_config=mcfg, motors=motors, geometry=geometry, seed=seed, cpu=cpu,
+                           cpu_factor=cpu_factor, uart_faults=uart_faults, pose=pose, store_path=store)
+        except ValueError as exc:
+            raise DdrError("bad setting: %s" % exc) from None
+        return _drive(sim, setup, geometry, timeout_s, awc, seed)
+
+
+def _store_settings(path, scfg):
+    """The slave's settings file with these overrides of its configuration and gains (checked by the slave's own
+    config.merged first: a setting the slave would refuse is a user error here)."""
+    from slave import config as slave_config
+    from slave.store import Store, gains_to_e4
+
     try:
-        sim = RobotSim(slave_config=scfg, master_config=mcfg, motors=motors, geometry=geometry, seed=seed, cpu=cpu,
-                       cpu_factor=cpu_factor, uart_faults=uart_faults, pose=pose)
-    except ValueError as exc:
-        raise DdrError("bad setting: %s" % exc) from None
+        merged = slave_config.merged(scfg)
+    except (ValueError, TypeError) as exc:
+        raise DdrError("bad slave setting: %s" % exc) from None
+    cfg = {k: v for k, v in scfg.items() if not k.startswith("gains_")}
+    e4 = {side: gains_to_e4(merged["gains_" + side]) for side in ("l", "r")}
+    Store(os, path).save(cfg, e4)
+
+
+def _drive(sim, setup, geometry, timeout_s, awc, seed):
+    from master import node as node_mod
+    from sim.robot_sim import true_geometry
+    from sim.slave_sim import Starved
+
     node = sim.node
     try:
         sim.run(BOOT_S, until=lambda s: s.node.mode == node_mod.IDLE)
@@ -124,8 +159,11 @@ def run(setup, awc="static", controller=None, seed=0, slave_config=None, master_
         r_l, r_r, sep = true_geometry(geometry)
         geo = {"wheel_radius_m": min(r_l, r_r), "wheel_separation_m": sep}
         w_max = node.w_max
-        bound = _bound(ref, geo, w_max)
-        limit = timeout_s if timeout_s is not None else 4.0 * bound + 5.0
+        slowest = _slowest(setup, ref, geo, w_max)  # waypoint speeds can make a path slower than its bound
+        if slowest > MAX_RUN_S:
+            raise DdrError("that goal would take at least %.0f s to drive (at most %.0f s: a goal nearer the start, "
+                           "or faster waypoint speeds)" % (slowest, MAX_RUN_S))
+        limit = timeout_s if timeout_s is not None else 4.0 * slowest + 5.0
         sim.master.cpu_reset()
         sim.slave.cpu_reset()
         trace = sim.run(limit, until=lambda s: s.node.goal is None)
@@ -162,6 +200,44 @@ def run(setup, awc="static", controller=None, seed=0, slave_config=None, master_
     return _rounded(out), trace, ref
 
 
+def check_motors(motors, scfg):
+    """Refuse a motor model the slave's default gains are not safe on, unless gains were given for it."""
+    if not motors or "gains_l" in scfg or "gains_r" in scfg:
+        return
+    for side, m in sorted(motors.items()):
+        k = float(m["K"])
+        tau = float(m["tau_s"]) if int(m.get("order", 1)) == 1 else None
+        if not K_RANGE[0] <= k <= K_RANGE[1] or (tau is not None and not TAU_RANGE[0] <= tau <= TAU_RANGE[1]):
+            raise DdrError("motor %s (K %.3g, tau %s) is outside what the slave's default gains are safe on (K %g-%g, "
+                           "tau %g-%g s): tune gains for it (ddr tune MODEL.json --out gains.json) and pass --gains" % (
+                               side, k, "%.3g" % tau if tau is not None else "order 2", K_RANGE[0], K_RANGE[1],
+                               TAU_RANGE[0], TAU_RANGE[1]))
+
+
+def profile_accel(motors):
+    """The speed profiles' budgets scaled to the weaker motor's acceleration from rest at full duty,
+    K (1023 - dead-zone) / tau, against the placeholder's 517 rad/s^2 (master/config.py has 500 and 450 for it)."""
+    from sim.plant import DEFAULT_MOTOR
+
+    def accel(m):
+        return float(m["K"]) * (1023.0 - float(m["deadzone_duty"])) / float(m.get("tau_s", DEFAULT_MOTOR["tau_s"]))
+
+    k = min(accel(motors.get(side, DEFAULT_MOTOR)) for side in ("l", "r")) / accel(DEFAULT_MOTOR)
+    k = min(max(k, 0.05), 2.0)
+    return {"wheel_accel_rad_s2": round(500.0 * k, 1), "wheel_decel_rad_s2": round(450.0 * k, 1)}
+
+
+def _slowest(setup, ref, geo, w_max):
+    """The lower bound, or the time the waypoints' own speeds need, whichever is longer."""
+    t = _bound(ref, geo, w_max)
+    if setup.speeds is not None:
+        xy = ref["xy"]
+        seg = np.hypot(np.diff(xy[:, 0]), np.diff(xy[:, 1]))
+        v = np.minimum(setup.speeds[:-1], setup.speeds[1:])
+        t = max(t, float((seg / np.maximum(v, 1e-3)).sum()))
+    return t
+
+
 def wheel_bound(motors=None):
     """The wheel-speed bound the master commands within (rad/s): the slave's rated top speed, or what the motors
     reach at full duty (min(omega_max, K (1023 - dead-zone)), the model's steady state) where that is lower."""
@@ -174,6 +250,12 @@ def wheel_bound(motors=None):
         reach = min(float(m["omega_max_rad_s"]), float(m["K"]) * (1023.0 - float(m["deadzone_duty"])))
         top = min(top, reach)
     return top
+
+
+def _distinct(xy):
+    """The polyline without vertices within 1 mm of the one before (a first point where the robot starts)."""
+    keep = [0] + [i for i in range(1, len(xy)) if math.hypot(*(xy[i] - xy[i - 1])) >= 1e-3]
+    return xy[keep]
 
 
 def _bound(ref, geo, w_max):

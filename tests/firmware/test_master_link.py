@@ -101,6 +101,29 @@ def test_a_slave_clock_that_goes_back_is_a_reboot():
     assert lk.reboots == 1
 
 
+def test_a_reboot_resyncs_before_its_counts_are_used():
+    wire = Wire()
+    events = []
+    lk = L.SlaveLink(wire, SimClock(0), lambda c_l, c_r: events.append(("counts", c_l)),
+                     lambda: events.append(("reboot",)))
+    slave = Slave(wire)
+    slave.telemetry(5000, (900, 900))
+    slave.telemetry(30, (0, 0))  # rebooted: its counts start again at 0
+    drain(lk)
+    assert events == [("counts", 900), ("reboot",), ("counts", 0)]
+
+
+def test_a_duplicated_frame_is_neither_lost_nor_handled_twice():
+    lk, wire, slave, got, clock = link()
+    slave.telemetry(0)
+    frame_bytes = bytes(slave.tx.encode(M.TELEMETRY, (20, 0, 0, 0, 0, 5, 5, 0, 0, M.ARMED, 0)))
+    wire.queue(frame_bytes)
+    wire.queue(frame_bytes)  # the line delivered it twice
+    slave.telemetry(40)
+    drain(lk)
+    assert lk.telemetry == 3 and lk.frames_lost == 0 and lk.duplicates == 1
+
+
 def test_heartbeat_and_error_frames():
     lk, wire, slave, got, clock = link()
     slave.send(M.HEARTBEAT, (5, M.FAILSAFE, 0, 9))

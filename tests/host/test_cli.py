@@ -148,3 +148,47 @@ def test_serial_link_takes_an_immediate_ack_and_a_late_one():
     finally:
         link.close()
     assert threading.active_count() >= 1
+
+
+def test_a_goal_given_with_a_leading_minus_is_read(capsys):
+    r = run_json(capsys, "sim", "run", "point", "--goal", "-0.5,0", "--json")
+    assert r["reached"] and r["final_error_m"] < 0.01 and abs(r["time_lower_bound_s"] - 0.5 / 1.4) < 1e-6
+
+
+def test_slave_gains_reach_the_slave_in_robot_runs(capsys):
+    default = run_json(capsys, "sim", "run", "point", "--goal", "0.5,0", "--json")
+    soft = run_json(capsys, "sim", "run", "point", "--goal", "0.5,0", "--kp", "30", "--json")
+    assert soft["duration_s"] != default["duration_s"]
+
+
+def test_a_goal_not_reached_exits_nonzero_and_says_so(tmp_path, capsys):
+    model = tmp_path / "weak.json"  # motors that reach 1.3 rad/s at full duty, asked for 40
+    side = {"order": 1, "K": 0.055, "tau_s": 0.1, "deadzone_duty": 1000.0, "omega_max_rad_s": 50.0, "fit_percent": 99}
+    model.write_text(json.dumps({"l": side, "r": side}))
+    assert main(["sim", "run", "point", "--model", str(model), "--w-max", "40"]) == 1
+    err = capsys.readouterr().err
+    assert "not reached" in err and err.count("\n") == 1
+    side["deadzone_duty"] = 1020.0  # 0.17 rad/s at full duty: nothing to drive with
+    model.write_text(json.dumps({"l": side, "r": side}))
+    assert main(["sim", "run", "point", "--model", str(model)]) == 2
+    assert "reaches only" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["sim", "run", "point", "--goal", "inf,0"], "--goal takes"),
+    (["sim", "run", "circle", "--corner-deg", "90"], "zigzag scenario"),
+    (["sim", "run", "lemniscate", "--radius", "1"], "circle scenario"),
+    (["sim", "run", "circle", "--plot", "/tmp/x.txt"], "must end in"),
+])
+def test_more_bad_robot_input_is_one_line(capsys, argv, words):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1
+
+
+def test_a_failed_plot_leaves_no_csv_behind(tmp_path, capsys):
+    csv = tmp_path / "t.csv"
+    plot = tmp_path / "p.png"
+    plot.mkdir()  # a folder where the plot should go
+    assert main(["sim", "run", "point", "--goal", "0.3,0", "--csv", str(csv), "--plot", str(plot)]) == 2
+    assert not csv.exists()

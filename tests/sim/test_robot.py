@@ -165,3 +165,39 @@ def test_odometry_follows_the_true_pose_and_a_radius_mismatch_shows_in_it():
         x, y, _ = node.pose()
         err = math.hypot(x - sim.x, y - sim.y)
         assert low <= err < high, (mismatch, err)  # three laps: 9.4 m of counts integrated
+
+
+def test_a_path_that_doubles_back_is_driven_to_its_end():
+    sim = armed()
+    node = sim.node
+    node.go(node.planner.path(node.pose(), [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], corners="round"))
+    far = [0.0]
+    sim.run(10.0, until=lambda s: s.node.goal is None, on_tick=lambda s: far.__setitem__(0, max(far[0], s.x)))
+    assert node.mode == N.ARMED and node.goals_done == 1
+    assert far[0] > 0.99 and math.hypot(sim.x, sim.y) < 0.01  # out to the hairpin, a turn in place, back
+
+
+def test_goals_beyond_reach_are_refused_before_anything_moves():
+    sim = armed()
+    planner = sim.node.planner
+    for bad in (lambda: planner.point(sim.node.pose(), float("inf"), 0.0),
+                lambda: planner.point(sim.node.pose(), 1e30, 0.0),
+                lambda: planner.point(sim.node.pose(), 1.0, 0.0, float("nan")),
+                lambda: planner.path(sim.node.pose(), [0.0, 1e39], [0.0, 0.0]),
+                lambda: planner.path(sim.node.pose(), [0.0, 1.0, 1.0], [0.0, 0.0, 0.0], corners="round"),
+                lambda: planner.path(sim.node.pose(), [], [])):
+        try:
+            bad()
+        except ValueError:
+            continue
+        assert False, "accepted"
+    assert sim.node.mode == N.ARMED and wheels_stopped(sim)
+
+
+def test_a_blocked_robot_is_stopped_by_the_stall_watchdog():
+    sim = armed(load=lambda t: (5000.0, 5000.0))  # a load no duty can overcome: the wheels cannot turn forward
+    node = sim.node
+    node.go(node.planner.point(node.pose(), 1.0, 0.0))
+    sim.run(5.0)
+    assert node.mode == N.FAULT and node.fault == N.F_STUCK and node.goal is None
+    assert node._wheels == [0.0, 0.0]
