@@ -1,5 +1,5 @@
 # The master on the real MicroPython toolchain: its boot and main loop on the fake board (sim/upy_board), its ROMFS
-# image, its heap at board scale with a 250-vertex path goal, its link paths without allocation, and the type check
+# image, its heap at board scale with a MAX_POINTS-vertex path goal, its link paths without allocation, and the type check
 # of its board files against the ESP8266 stubs. A missing tool fails, never skips. docs/memory.md, "Master", reads
 # the figures (`pytest -s` prints them).
 import os
@@ -95,8 +95,8 @@ def figures():
           % scale)
     for label, used, floats in (("modules", "used_modules", "float_bytes_modules"),
                                 ("modules + node", "used_node", "float_bytes_node"),
-                                ("  while a 250-vertex circle is built", "used_path", "float_bytes_path"),
-                                ("modules + node + 250-vertex path goal", "used_built", "float_bytes_built"),
+                                ("  while a MAX_POINTS-vertex circle is built", "used_path", "float_bytes_path"),
+                                ("modules + node + MAX_POINTS-vertex path goal", "used_built", "float_bytes_built"),
                                 ("peak while following it", "used_peak", "float_bytes")):
         print("  %s: %d (%d) -> %.0f" % (label, fig[used], fig[floats], (fig[used] - fig[floats]) / scale))
     return fig
