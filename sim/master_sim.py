@@ -72,12 +72,13 @@ class MasterSim:
         uart.writes.clear()
         self._frames.clear()
         node = self.node
+        running = node.mode == RUNNING  # (a tick that ends the goal ran the follower all the same)
         ticked = node.poll()
         cpu.passes += 1
         cpu.polled += 1
         c = cpu.charge
         if ticked:
-            work = c("master_tick_" + node.follower.name if node.mode == RUNNING else "master_tick_idle")
+            work = c("master_tick_" + node.follower.name if running or node.mode == RUNNING else "master_tick_idle")
         else:
             work = self.costs["master_pass_idle"]
         if uart.bytes_in:
