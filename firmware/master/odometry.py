@@ -1,7 +1,8 @@
 # Odometry: the pose from the slave's wheel counts, integrated along exact arcs.
 #
-# The heading is a function of the two integer count totals alone (theta0 + (k_r C_r - k_l C_l) / L), so it never
-# drifts by rounding however long the run; x and y take one exact-arc step per telemetry frame (the chord of the arc
+# The heading is a function of the two integer count totals alone (theta0 + (k_r C_r - k_l C_l) / L, with equal
+# wheels k (C_r - C_l) / L), so its rounding does not accumulate however long the run (one float product's, about
+# 2^-22 of the heading); x and y take one exact-arc step per telemetry frame (the chord of the arc
 # the wheels drove, at the mean heading). Counts stay Python ints (small ints on the board up to 2**30: 2.7 million
 # wheel turns at x1). x and y are kept as whole 10-um steps (ints: 10.7 km either way) plus a float remainder under
 # one step, so the ESP8266's 30-bit floats (22 bits of mantissa) only ever carry one frame's increment: summed
@@ -75,7 +76,10 @@ class Odometry:
         k_l = self._k_l
         k_r = self._k_r
         old = self.theta
-        new = self._theta0 + (k_r * self._c_r - k_l * self._c_l) / self.geometry.sep
+        if k_l == k_r:  # (equal wheels) the exact int difference times k: rounding of one product, not two
+            new = self._theta0 + k_r * (self._c_r - self._c_l) / self.geometry.sep
+        else:
+            new = self._theta0 + (k_r * self._c_r - k_l * self._c_l) / self.geometry.sep
         ds = 0.5 * (k_l * d_l + k_r * d_r)
         h = 0.5 * (new - old)
         # chord of the arc: ds * sin(h) / h at the mean heading (exact for constant wheel speeds over the step)

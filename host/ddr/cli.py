@@ -197,7 +197,8 @@ def _check_outputs(args):
 
 
 def _write_outputs(args, trace, plot_fn, plot_args):
-    """The plot, then the CSV; if either fails, neither is left behind."""
+    """The plot, then the CSV. If either fails, what this call wrote goes again (a file that was there before and
+    that this call never opened is left alone)."""
     import os
 
     written = []
@@ -206,12 +207,13 @@ def _write_outputs(args, trace, plot_fn, plot_args):
             _plot(plot_fn, *plot_args)
             written.append(args.plot)
         if args.csv:
+            written.append(args.csv)  # opened for writing from here on: a failure leaves a partial file
             try:
                 trace.write_csv(args.csv)
             except OSError as exc:
                 raise DdrError("cannot write %s: %s" % (args.csv, exc.strerror)) from None
-    except DdrError:
-        for path in written + ([args.csv] if args.csv else []):
+    except BaseException:
+        for path in written:
             try:
                 os.remove(path)
             except OSError:

@@ -192,3 +192,12 @@ def test_a_failed_plot_leaves_no_csv_behind(tmp_path, capsys):
     plot.mkdir()  # a folder where the plot should go
     assert main(["sim", "run", "point", "--goal", "0.3,0", "--csv", str(csv), "--plot", str(plot)]) == 2
     assert not csv.exists()
+
+
+def test_a_failed_plot_never_deletes_a_file_it_did_not_write(tmp_path, capsys):
+    csv = tmp_path / "keep.csv"
+    csv.write_text("someone's data\n")
+    plot = tmp_path / "p.png"
+    plot.mkdir()
+    assert main(["sim", "run", "point", "--goal", "0.3,0", "--csv", str(csv), "--plot", str(plot)]) == 2
+    assert csv.read_text() == "someone's data\n"
