@@ -149,7 +149,13 @@ class Follower:
             vr = up
         if leg.stop and vr < 0.02 and leg.s_ref < p.length:
             vr = 0.02  # the braking curve reaches zero speed only at the end: creep the last micrometres
-        ff = cfg["lag_s"] * (vr - leg.v_ref) / dt  # the wheel loop lags: lead it by its lag times the acceleration
+        lag = cfg["lag_s"]
+        ff = lag * (vr - leg.v_ref) / dt  # the wheel loop lags: lead it by its lag times the acceleration,
+        top = lag * self.a_lin  # no more than the profile's own acceleration asks (a jump in the reference would
+        if ff > top:  # otherwise turn into a spike, and a negative speed in the middle of a path)
+            ff = top
+        elif ff < -top:
+            ff = -top
         leg.v_ref = vr
         leg.s_ref += vr * dt
         if leg.s_ref > leg.s + lead:
@@ -160,6 +166,8 @@ class Follower:
             leg.s_ref = p.length
         v = vr + ff + cfg["k_along"] * (leg.s_ref - leg.s)
         left = p.length - leg.s
+        if v < 0.0 and (not leg.stop or left > 0.02):
+            v = 0.0  # backing up is for a stopping end the robot went past, never mid-path
         done = False
         if leg.stop:
             if -cfg["tol_m"] < left < cfg["tol_m"] and -0.02 < v_meas < 0.02 and leg.s_ref >= p.length:
