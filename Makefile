@@ -6,7 +6,7 @@ STUBS := $(VENV)/stubs
 READY := $(VENV)/.ready
 OUT := out
 
-.PHONY: all setup test test-py test-upy sim bench lint clean romfs romfs-master
+.PHONY: all setup test test-py test-upy sim bench lint clean romfs flash-slave flash-master deploy-slave deploy-master romfs-master
 
 all: setup
 
@@ -55,3 +55,14 @@ lint: setup
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache
+
+# A board from blank (docs: README "Flashing and deploying"): `make flash-slave PORT=/dev/ttyUSB0 FIRMWARE=....bin`,
+# then `make deploy-slave PORT=/dev/ttyUSB0` (GPIO16 jumper fitted); the master's twins likewise. DRY=1 prints the
+# commands only.
+flash-slave flash-master: setup
+	@test -n "$(PORT)" -a -n "$(FIRMWARE)" || { echo "usage: make $@ PORT=/dev/ttyUSB0 FIRMWARE=ESP8266_GENERIC-FLASH_2M_ROMFS-....bin [DRY=1]"; exit 2; }
+	$(BIN)/ddr flash --port $(PORT) --firmware $(FIRMWARE) $(if $(DRY),--dry-run)
+
+deploy-slave deploy-master: setup
+	@test -n "$(PORT)" || { echo "usage: make $@ PORT=/dev/ttyUSB0 [DRY=1]"; exit 2; }
+	$(BIN)/ddr deploy $(subst deploy-,,$@) --port $(PORT) $(if $(DRY),--dry-run)

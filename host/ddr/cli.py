@@ -541,6 +541,20 @@ def _budget_verdict(r):
     return verdict + (" (above rated)" if r.get("above_rated") else "")
 
 
+def cmd_flash(args):
+    from ddr import deploy
+
+    deploy.flash(args.port, args.firmware, dry_run=args.dry_run)
+    return 0
+
+
+def cmd_deploy(args):
+    from ddr import deploy
+
+    deploy.deploy(args.board, args.port, dry_run=args.dry_run)
+    return 0
+
+
 def cmd_bench(args):
     from ddr import bench
 
@@ -708,6 +722,26 @@ def build_parser():
     tu.add_argument("--plot", metavar="PNG")
     tu.add_argument("--out", metavar="GAINS.json")
     tu.set_defaults(func=cmd_tune)
+
+    fl = sub.add_parser("flash", help="MicroPython (ESP8266_GENERIC, FLASH_2M_ROMFS) onto a board with esptool",
+                        description="Checks the image (an ESP8266 MicroPython build with ROMFS support) and the board's "
+                        "flash (at least 2 MB), erases it and writes the image. Download the image from "
+                        "https://micropython.org/download/ESP8266_GENERIC/ (the FLASH_2M_ROMFS variant). Example: ddr "
+                        "flash --port /dev/ttyUSB0 --firmware ESP8266_GENERIC-FLASH_2M_ROMFS-20260406-v1.28.0.bin")
+    fl.add_argument("--port", required=True, help="the board's serial port, e.g. /dev/ttyUSB0")
+    fl.add_argument("--firmware", required=True, metavar="BIN", help="the MicroPython image to write")
+    fl.add_argument("--dry-run", action="store_true", help="check the image and print the esptool commands only")
+    fl.set_defaults(func=cmd_flash)
+
+    dp = sub.add_parser("deploy", help="a board's firmware (ROMFS image and main.py) onto it with mpremote",
+                        description="Builds the board's ROMFS image from its manifest, checks the board's ROMFS "
+                        "partition, removes boot.py, deploys the image, copies main.py, checks both and resets. The "
+                        "board must be at its REPL: fit the GPIO16 jumper and reset first (docs/pins.md). Running it "
+                        "again redeploys cleanly. Example: ddr deploy slave --port /dev/ttyUSB0 --dry-run")
+    dp.add_argument("board", choices=("slave", "master"))
+    dp.add_argument("--port", required=True, help="the board's serial port, e.g. /dev/ttyUSB0")
+    dp.add_argument("--dry-run", action="store_true", help="build the image and print the mpremote commands only")
+    dp.set_defaults(func=cmd_deploy)
 
     bench = sub.add_parser("bench", help="performance figures (simulator speed, handler cost, CPU and RAM budgets)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")

@@ -1,0 +1,146 @@
+# `ddr flash` and `ddr deploy`: MicroPython onto a board (esptool), then the firmware's ROMFS image and main.py onto
+# it (mpremote), with a dry run that prints every command line and runs none.
+#
+# The firmware must be MicroPython's ESP8266_GENERIC in its FLASH_2M_ROMFS variant (a 320 KB ROMFS partition on a
+# board with at least 2 MB of flash: docs/memory.md). An image is taken for it when it starts with the ESP8266's
+# image magic (0xE9) and carries the VfsRom class (the qstr "VfsRom": only ROMFS builds have it). Deploying needs
+# the board at its REPL: the GPIO16 jumper fitted at reset (docs/pins.md), since the firmware otherwise takes UART0.
+import hashlib
+import re
+import subprocess
+from pathlib import Path
+
+from ddr.errors import DdrError
+from ddr.romfs import tool
+
+FIRMWARE_URL = "https://micropython.org/download/ESP8266_GENERIC/"
+IMAGE_NAME = "ESP8266_GENERIC-FLASH_2M_ROMFS-*.bin"
+MIN_FLASH_MB = 2
+BAUD = 460800
+_SIZE = re.compile(r"Detected flash size:\s*(\d+)\s*MB")
+_ROMFS = re.compile(r"ROMFS0 partition has size (\d+) bytes")
+
+
+def check_firmware(path):
+    """Raise DdrError unless `path` looks like an ESP8266 FLASH_2M_ROMFS MicroPython image."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise DdrError("cannot read the firmware %s: %s" % (path, exc.strerror)) from None
+    hint = "download %s from %s" % (IMAGE_NAME, FIRMWARE_URL)
+    if not 256 * 1024 <= len(data) <= 2 * 1024 * 1024 or data[:1] != b"\xe9":
+        raise DdrError("%s is not an ESP8266 firmware image: %s" % (path, hint))
+    if b"MicroPython" not in data:
+        raise DdrError("%s is not a MicroPython firmware: %s" % (path, hint))
+    if b"VfsRom" not in data:
+        raise DdrError("%s has no ROMFS support (not the FLASH_2M_ROMFS variant): %s" % (path, hint))
+    return len(data)
+
+
+def _esptool(port, *args):
+    return [tool("esptool"), "--chip", "esp8266", "--port", port] + list(args)
+
+
+def flash_commands(port, firmware):
+    """The esptool command lines `ddr flash` runs: the flash size check, the erase, the write."""
+    return [
+        _esptool(port, "flash-id"),
+        _esptool(port, "erase-flash"),
+        _esptool(port, "--baud", str(BAUD), "write-flash", "--flash-size", "detect", "0", str(firmware)),
+    ]
+
+
+def _mpremote(port, *args):
+    return [tool("mpremote"), "connect", port] + list(args)
+
+
+def deploy_commands(port, image):
+    """The mpremote command lines `ddr deploy` runs for a built romfs.Image: the partition check, boot.py off (the
+    first boot writes one, and it would run with Ctrl-C still on), the image, main.py, the checks, the reset."""
+    main = [src for src, dst in image.fs_files if dst == "main.py"][0]
+    return [
+        _mpremote(port, "romfs", "query"),
+        _mpremote(port, "exec", "import os; 'boot.py' in os.listdir() and os.remove('boot.py')"),
+        _mpremote(port, "romfs", "deploy", str(image.path)),
+        _mpremote(port, "fs", "cp", str(main), ":main.py"),
+        _mpremote(port, "sha256sum", ":main.py"),
+        _mpremote(port, "exec", "import os; print(sorted(os.listdir('/rom')))"),
+        _mpremote(port, "reset"),
+    ]
+
+
+def _run(cmd, what):
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    except subprocess.TimeoutExpired:
+        raise DdrError("%s timed out after 600 s: is the board connected and at its REPL?" % what) from None
+    out = p.stdout + p.stderr
+    if p.returncode != 0:
+        last = (out.strip().splitlines() or ["exit %d" % p.returncode])[-1]
+        raise DdrError("%s failed: %s" % (what, last))
+    return out
+
+
+def flash(port, firmware, dry_run=False, say=print):
+    size = check_firmware(firmware)
+    cmds = flash_commands(port, firmware)
+    if dry_run:
+        say("# %s: %d bytes, an ESP8266 MicroPython image with ROMFS support" % (firmware, size))
+        for c in cmds:
+            say(" ".join(_quote(a) for a in c))
+        return cmds
+    out = _run(cmds[0], "reading the board's flash size")
+    m = _SIZE.search(out)
+    if not m:
+        raise DdrError("esptool did not report the flash size: is %s an ESP8266?" % port)
+    if int(m.group(1)) < MIN_FLASH_MB:
+        raise DdrError("the board has %s MB of flash; FLASH_2M_ROMFS needs at least %d MB (docs/memory.md: 1 MB "
+                       "boards are not supported)" % (m.group(1), MIN_FLASH_MB))
+    say("flash: %s MB; erasing" % m.group(1))
+    _run(cmds[1], "erasing the flash")
+    say("writing %s (%d bytes)" % (firmware, size))
+    _run(cmds[2], "writing the firmware")
+    say("done: the board boots MicroPython; next: ddr deploy slave|master --port %s" % port)
+    return cmds
+
+
+def deploy(board, port, dry_run=False, say=print):
+    from ddr import romfs
+
+    image = romfs.build(board)
+    cmds = deploy_commands(port, image)
+    if dry_run:
+        say("# %s: %d bytes (built); the board must be at its REPL (GPIO16 jumper fitted at reset)" % (
+            image.path, image.size))
+        for c in cmds:
+            say(" ".join(_quote(a) for a in c))
+        return cmds
+    out = _run(cmds[0], "asking the board for its ROMFS partition (fit the GPIO16 jumper and reset, docs/pins.md)")
+    m = _ROMFS.search(out)
+    if not m:
+        raise DdrError("the board has no ROMFS partition: flash the FLASH_2M_ROMFS firmware (ddr flash)")
+    if image.size > int(m.group(1)):
+        raise DdrError("%s is %d bytes, more than the board's %s-byte ROMFS partition" % (
+            image.path, image.size, m.group(1)))
+    for cmd, what in zip(cmds[1:4], ("removing boot.py", "deploying the ROMFS image", "copying main.py")):
+        say(what)
+        _run(cmd, what)
+    main = [src for src, dst in image.fs_files if dst == "main.py"][0]
+    want = hashlib.sha256(Path(main).read_bytes()).hexdigest()
+    if want not in _run(cmds[4], "checking main.py"):
+        raise DdrError("main.py on the board does not match %s: deploy again" % main)
+    listing = _run(cmds[5], "listing /rom")
+    if "'%s'" % board not in listing:
+        raise DdrError("the board's /rom does not hold the %s package after the deploy: %s" % (
+            board, listing.strip().splitlines()[-1] if listing.strip() else "empty"))
+    _run(cmds[6], "resetting the board")
+    say("done: %s deployed (%d bytes of image, main.py checked); remove the GPIO16 jumper and reset to run it"
+        % (board, image.size))
+    return cmds
+
+
+def _quote(arg):
+    if arg and all(c.isalnum() or c in "-_./:=+@%" for c in arg):
+        return arg
+    return "'" + arg.replace("'", "'\\''") + "'"

@@ -1,0 +1,137 @@
+# ddr flash and ddr deploy without a board: the image checks, the dry runs' command lines, and the real runs against
+# stand-ins for esptool and mpremote that log their arguments and answer as the tools do.
+import hashlib
+import json
+import sys
+
+import pytest
+
+from ddr import deploy
+from ddr.cli import main
+from ddr.errors import DdrError
+
+
+def firmware(tmp_path, body=b"MicroPython ESP module with ESP8266 VfsRom", size=600 * 1024, magic=b"\xe9"):
+    p = tmp_path / "fw.bin"
+    p.write_bytes(magic + body + b"\xff" * (size - len(body) - 1))
+    return p
+
+
+@pytest.fixture
+def fake_tools(tmp_path, monkeypatch):
+    """esptool and mpremote stand-ins: each call appends its argv to calls.json; answers come from answers.json."""
+    log = tmp_path / "calls.json"
+    answers = tmp_path / "answers.json"
+    log.write_text("[]")
+    answers.write_text("{}")
+    script = tmp_path / "fake_tool.py"
+    script.write_text(
+        "import json, sys\n"
+        "log, answers = sys.argv[1], sys.argv[2]\n"
+        "calls = json.load(open(log)); calls.append(sys.argv[3:]); json.dump(calls, open(log, 'w'))\n"
+        "a = json.load(open(answers))\n"
+        "for key, out in a.items():\n"
+        "    if key in ' '.join(sys.argv[3:]):\n"
+        "        print(out)\n"
+        "        break\n")
+    wrappers = {}
+    for name in ("esptool", "mpremote"):
+        w = tmp_path / name
+        w.write_text("#!/bin/sh\nexec %s %s %s %s %s \"$@\"\n" % (sys.executable, script, log, answers, name))
+        w.chmod(0o755)
+        wrappers[name] = str(w)
+    monkeypatch.setattr(deploy, "tool", lambda name: wrappers[name])
+
+    def calls():
+        return json.loads(log.read_text())
+
+    def answer(kv):
+        answers.write_text(json.dumps(kv))
+
+    return calls, answer
+
+
+def test_the_dry_run_prints_the_esptool_commands_and_runs_nothing(tmp_path, capsys, fake_tools):
+    calls, _ = fake_tools
+    fw = firmware(tmp_path)
+    assert main(["flash", "--port", "/dev/ttyUSB0", "--firmware", str(fw), "--dry-run"]) == 0
+    lines = capsys.readouterr().out.splitlines()[1:]
+    tail = [" ".join(line.split()[1:]) for line in lines]
+    assert tail == ["--chip esp8266 --port /dev/ttyUSB0 flash-id",
+                    "--chip esp8266 --port /dev/ttyUSB0 erase-flash",
+                    "--chip esp8266 --port /dev/ttyUSB0 --baud 460800 write-flash --flash-size detect 0 %s" % fw]
+    assert calls() == []
+
+
+@pytest.mark.parametrize("kw, words", [
+    ({"magic": b"\x00"}, "not an ESP8266 firmware image"),
+    ({"size": 1000}, "not an ESP8266 firmware image"),
+    ({"body": b"ESP module VfsRom"}, "not a MicroPython firmware"),
+    ({"body": b"MicroPython ESP module with ESP8266"}, "no ROMFS support"),
+])
+def test_images_that_are_not_the_romfs_firmware_are_refused(tmp_path, kw, words):
+    with pytest.raises(DdrError) as e:
+        deploy.check_firmware(firmware(tmp_path, **kw))
+    assert words in str(e.value) and deploy.FIRMWARE_URL in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_missing_image_is_one_line(tmp_path, capsys):
+    assert main(["flash", "--port", "/dev/ttyUSB0", "--firmware", str(tmp_path / "no.bin")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot read the firmware" in err and err.count("\n") == 1
+
+
+def test_flash_checks_the_flash_size_then_erases_and_writes(tmp_path, fake_tools):
+    calls, answer = fake_tools
+    fw = firmware(tmp_path)
+    answer({"flash-id": "Detected flash size: 4MB"})
+    deploy.flash("/dev/ttyUSB0", fw, say=lambda s: None)
+    assert [c[-1] for c in calls()] == ["flash-id", "erase-flash", str(fw)]
+    assert all(c[:5] == ["esptool", "--chip", "esp8266", "--port", "/dev/ttyUSB0"] for c in calls())
+
+
+def test_a_board_with_1_mb_of_flash_is_not_erased(tmp_path, fake_tools):
+    calls, answer = fake_tools
+    answer({"flash-id": "Detected flash size: 1MB"})
+    with pytest.raises(DdrError) as e:
+        deploy.flash("/dev/ttyUSB0", firmware(tmp_path), say=lambda s: None)
+    assert "1 MB of flash" in str(e.value) and len(calls()) == 1
+
+
+def test_deploy_dry_run_builds_the_image_and_prints_the_mpremote_commands(capsys, fake_tools):
+    calls, _ = fake_tools
+    assert main(["deploy", "slave", "--port", "/dev/ttyUSB1", "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "build/romfs/slave.romfs" in out and "romfs deploy" in out and ":main.py" in out and "reset" in out
+    assert calls() == []
+
+
+def test_deploy_runs_every_step_and_checks_main_py(fake_tools):
+    from ddr.romfs import BUILD
+
+    calls, answer = fake_tools
+    deploy.deploy("master", "/dev/ttyUSB1", dry_run=True, say=lambda s: None)  # builds the image and main.py
+    digest = hashlib.sha256((BUILD / "master-fs" / "main.py").read_bytes()).hexdigest()
+    answer({"romfs query": "ROMFS0 partition has size 327680 bytes (80 blocks of 4096 bytes each)",
+            "sha256sum": digest, "listdir": "['common', 'master']"})
+    deploy.deploy("master", "/dev/ttyUSB1", say=lambda s: None)
+    steps = [c[3:5] for c in calls()]  # (after the tool's name, "connect" and the port)
+    assert all(c[:3] == ["mpremote", "connect", "/dev/ttyUSB1"] for c in calls())
+    assert steps == [["romfs", "query"], ["exec", steps[1][1]], ["romfs", "deploy"], ["fs", "cp"],
+                     ["sha256sum", ":main.py"], ["exec", steps[5][1]], ["reset"]]
+
+
+def test_a_board_without_a_romfs_partition_is_told_to_flash(fake_tools):
+    calls, answer = fake_tools
+    answer({"romfs query": "ROMFS is not enabled on this device"})
+    with pytest.raises(DdrError) as e:
+        deploy.deploy("slave", "/dev/ttyUSB1", say=lambda s: None)
+    assert "ddr flash" in str(e.value) and len(calls()) == 1
+
+
+def test_a_main_py_that_did_not_arrive_intact_is_an_error(fake_tools):
+    calls, answer = fake_tools
+    answer({"romfs query": "ROMFS0 partition has size 327680 bytes", "sha256sum": "0" * 64})
+    with pytest.raises(DdrError) as e:
+        deploy.deploy("slave", "/dev/ttyUSB1", say=lambda s: None)
+    assert "does not match" in str(e.value)
