@@ -551,7 +551,7 @@ def cmd_flash(args):
 def cmd_deploy(args):
     from ddr import deploy
 
-    deploy.deploy(args.board, args.port, dry_run=args.dry_run)
+    deploy.deploy(args.board, args.port, dry_run=args.dry_run, settings=args.settings)
     return 0
 
 
@@ -741,6 +741,8 @@ def build_parser():
     dp.add_argument("board", choices=("slave", "master"))
     dp.add_argument("--port", required=True, help="the board's serial port, e.g. /dev/ttyUSB0")
     dp.add_argument("--dry-run", action="store_true", help="build the image and print the mpremote commands only")
+    dp.add_argument("--settings", metavar="master.json", help="master: a settings file (master/config.py's keys) to "
+                    "copy as :master.json, checked first as the board checks it")
     dp.set_defaults(func=cmd_deploy)
 
     bench = sub.add_parser("bench", help="performance figures (simulator speed, handler cost, CPU and RAM budgets)")

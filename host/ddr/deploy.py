@@ -55,19 +55,51 @@ def _mpremote(port, *args):
     return [tool("mpremote"), "connect", port] + list(args)
 
 
-def deploy_commands(port, image):
-    """The mpremote command lines `ddr deploy` runs for a built romfs.Image: the partition check, boot.py off (the
-    first boot writes one, and it would run with Ctrl-C still on), the image, main.py, the checks, the reset."""
+def check_settings(board, path):
+    """The master's settings file, checked as the board will check it (master.config.merged); raises DdrError. The
+    slave's settings are the slave's own to write (SET_GAINS / SET_CONFIG: its file is checksummed)."""
+    import json
+
+    if board != "master":
+        raise DdrError("--settings is for the master (master.json); the slave's settings go over its link (SET_GAINS, "
+                       "SET_CONFIG), which writes its checksummed slave.json itself")
+    try:
+        with open(path) as f:
+            doc = json.load(f)
+    except OSError as exc:
+        raise DdrError("cannot read %s: %s" % (path, exc.strerror)) from None
+    except ValueError as exc:
+        raise DdrError("%s is not JSON: %s" % (path, exc)) from None
+    if not isinstance(doc, dict):
+        raise DdrError("%s must hold a JSON object of master settings (master/config.py's keys)" % path)
+    from master import config
+
+    try:
+        config.merged(doc)
+    except (ValueError, TypeError) as exc:
+        raise DdrError("%s: %s (the board would ignore the whole file and run on its defaults)" % (path, exc)) from None
+    return doc
+
+
+def deploy_commands(port, image, settings=None):
+    """The mpremote command lines `ddr deploy` runs for a built romfs.Image, in order, as (step, argv): the
+    partition check, boot.py off (the first boot writes one, and it would run with Ctrl-C still on), the image,
+    main.py (and the master's settings file), the checks, the reset."""
     main = [src for src, dst in image.fs_files if dst == "main.py"][0]
-    return [
-        _mpremote(port, "romfs", "query"),
-        _mpremote(port, "exec", "import os; 'boot.py' in os.listdir() and os.remove('boot.py')"),
-        _mpremote(port, "romfs", "deploy", str(image.path)),
-        _mpremote(port, "fs", "cp", str(main), ":main.py"),
-        _mpremote(port, "sha256sum", ":main.py"),
-        _mpremote(port, "exec", "import os; print(sorted(os.listdir('/rom')))"),
-        _mpremote(port, "reset"),
+    steps = [
+        ("query", _mpremote(port, "romfs", "query")),
+        ("boot.py", _mpremote(port, "exec", "import os; 'boot.py' in os.listdir() and os.remove('boot.py')")),
+        ("image", _mpremote(port, "romfs", "deploy", str(image.path))),
+        ("main.py", _mpremote(port, "fs", "cp", str(main), ":main.py")),
     ]
+    if settings is not None:
+        steps.append(("settings", _mpremote(port, "fs", "cp", str(settings), ":master.json")))
+    steps += [
+        ("check main.py", _mpremote(port, "sha256sum", ":main.py")),
+        ("check /rom", _mpremote(port, "exec", "import os; print(sorted(os.listdir('/rom')))")),
+        ("reset", _mpremote(port, "reset")),
+    ]
+    return steps
 
 
 def _run(cmd, what):
@@ -105,39 +137,44 @@ def flash(port, firmware, dry_run=False, say=print):
     return cmds
 
 
-def deploy(board, port, dry_run=False, say=print):
+def deploy(board, port, dry_run=False, say=print, settings=None):
     from ddr import romfs
 
+    if settings is not None:
+        check_settings(board, settings)
     image = romfs.build(board)
-    cmds = deploy_commands(port, image)
+    steps = deploy_commands(port, image, settings)
     if dry_run:
         say("# %s: %d bytes (built); the board must be at its REPL (GPIO16 jumper fitted at reset)" % (
             image.path, image.size))
-        for c in cmds:
+        for _, c in steps:
             say(" ".join(_quote(a) for a in c))
-        return cmds
-    out = _run(cmds[0], "asking the board for its ROMFS partition (fit the GPIO16 jumper and reset, docs/pins.md)")
-    m = _ROMFS.search(out)
-    if not m:
-        raise DdrError("the board has no ROMFS partition: flash the FLASH_2M_ROMFS firmware (ddr flash)")
-    if image.size > int(m.group(1)):
-        raise DdrError("%s is %d bytes, more than the board's %s-byte ROMFS partition" % (
-            image.path, image.size, m.group(1)))
-    for cmd, what in zip(cmds[1:4], ("removing boot.py", "deploying the ROMFS image", "copying main.py")):
-        say(what)
-        _run(cmd, what)
+        return steps
     main = [src for src, dst in image.fs_files if dst == "main.py"][0]
-    want = hashlib.sha256(Path(main).read_bytes()).hexdigest()
-    if want not in _run(cmds[4], "checking main.py"):
-        raise DdrError("main.py on the board does not match %s: deploy again" % main)
-    listing = _run(cmds[5], "listing /rom")
-    if "'%s'" % board not in listing:
-        raise DdrError("the board's /rom does not hold the %s package after the deploy: %s" % (
-            board, listing.strip().splitlines()[-1] if listing.strip() else "empty"))
-    _run(cmds[6], "resetting the board")
+    for step, cmd in steps:
+        if step == "query":
+            out = _run(cmd, "asking the board for its ROMFS partition (fit the GPIO16 jumper and reset, docs/pins.md)")
+            m = _ROMFS.search(out)
+            if not m:
+                raise DdrError("the board has no ROMFS partition: flash the FLASH_2M_ROMFS firmware (ddr flash)")
+            if image.size > int(m.group(1)):
+                raise DdrError("%s is %d bytes, more than the board's %s-byte ROMFS partition" % (
+                    image.path, image.size, m.group(1)))
+        elif step == "check main.py":
+            want = hashlib.sha256(Path(main).read_bytes()).hexdigest()
+            if want not in _run(cmd, "checking main.py"):
+                raise DdrError("main.py on the board does not match %s: deploy again" % main)
+        elif step == "check /rom":
+            listing = _run(cmd, "listing /rom")
+            if "'%s'" % board not in listing:
+                raise DdrError("the board's /rom does not hold the %s package after the deploy: %s" % (
+                    board, listing.strip().splitlines()[-1] if listing.strip() else "empty"))
+        else:
+            say(step)
+            _run(cmd, step)
     say("done: %s deployed (%d bytes of image, main.py checked); remove the GPIO16 jumper and reset to run it"
         % (board, image.size))
-    return cmds
+    return steps
 
 
 def _quote(arg):

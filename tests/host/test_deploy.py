@@ -135,3 +135,25 @@ def test_a_main_py_that_did_not_arrive_intact_is_an_error(fake_tools):
     with pytest.raises(DdrError) as e:
         deploy.deploy("slave", "/dev/ttyUSB1", say=lambda s: None)
     assert "does not match" in str(e.value)
+
+
+def test_the_master_settings_file_is_checked_then_copied(tmp_path, fake_tools):
+    from ddr.romfs import BUILD
+
+    calls, answer = fake_tools
+    good = tmp_path / "master.json"
+    good.write_text('{"controller": "kanayama", "w_max_rad_s": 30.0}')
+    deploy.deploy("master", "/dev/ttyUSB1", dry_run=True, say=lambda s: None)
+    digest = hashlib.sha256((BUILD / "master-fs" / "main.py").read_bytes()).hexdigest()
+    answer({"romfs query": "ROMFS0 partition has size 327680 bytes", "sha256sum": digest, "listdir": "['master']"})
+    deploy.deploy("master", "/dev/ttyUSB1", say=lambda s: None, settings=str(good))
+    assert [str(good), ":master.json"] in [c[-2:] for c in calls()]
+    for text, words in (('{"loop_hz": 100}', "loop_hz"), ("[1, 2]", "JSON object"), ("{", "not JSON"),
+                        ('{"bogus": 1}', "unknown master setting")):
+        bad = tmp_path / "bad.json"
+        bad.write_text(text)
+        with pytest.raises(DdrError) as e:
+            deploy.deploy("master", "/dev/ttyUSB1", say=lambda s: None, settings=str(bad))
+        assert words in str(e.value)
+    with pytest.raises(DdrError):
+        deploy.deploy("slave", "/dev/ttyUSB1", say=lambda s: None, settings=str(good))
