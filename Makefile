@@ -58,11 +58,11 @@ clean:
 
 # A board from blank (docs: README "Flashing and deploying"): `make flash-slave PORT=/dev/ttyUSB0 FIRMWARE=....bin`,
 # then `make deploy-slave PORT=/dev/ttyUSB0` (GPIO16 jumper fitted); the master's twins likewise. DRY=1 prints the
-# commands only.
+# commands only (DRY=1, yes or true).
 flash-slave flash-master: setup
 	@test -n "$(PORT)" -a -n "$(FIRMWARE)" || { echo "usage: make $@ PORT=/dev/ttyUSB0 FIRMWARE=ESP8266_GENERIC-FLASH_2M_ROMFS-....bin [DRY=1]"; exit 2; }
-	$(BIN)/ddr flash --port $(PORT) --firmware $(FIRMWARE) $(if $(DRY),--dry-run)
+	$(BIN)/ddr flash --port $(PORT) --firmware $(FIRMWARE) $(if $(filter 1 yes true,$(DRY)),--dry-run)
 
 deploy-slave deploy-master: setup
 	@test -n "$(PORT)" || { echo "usage: make $@ PORT=/dev/ttyUSB0 [DRY=1]"; exit 2; }
-	$(BIN)/ddr deploy $(subst deploy-,,$@) --port $(PORT) $(if $(DRY),--dry-run)
+	$(BIN)/ddr deploy $(subst deploy-,,$@) --port $(PORT) $(if $(filter 1 yes true,$(DRY)),--dry-run)

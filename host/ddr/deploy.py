@@ -17,19 +17,54 @@ FIRMWARE_URL = "https://micropython.org/download/ESP8266_GENERIC/"
 IMAGE_NAME = "ESP8266_GENERIC-FLASH_2M_ROMFS-*.bin"
 MIN_FLASH_MB = 2
 BAUD = 460800
-_SIZE = re.compile(r"Detected flash size:\s*(\d+)\s*MB")
+_SIZE = re.compile(r"Detected flash size:\s*(\S+)")
 _ROMFS = re.compile(r"ROMFS0 partition has size (\d+) bytes")
+# On the board: boot.py off (the first boot writes one, and it would run with Ctrl-C still on) and any copy of the
+# firmware's packages on the filesystem, which would shadow /rom (sys.path has '' before '/rom').
+_CLEAN = ("import os\n"
+          "def rm(p):\n"
+          " try:\n"
+          "  for e in os.listdir(p): rm(p + '/' + e)\n"
+          "  os.rmdir(p)\n"
+          " except OSError:\n"
+          "  os.remove(p)\n"
+          "for p in ('boot.py', 'slave', 'master', 'common'):\n"
+          " if p in os.listdir(): rm(p)\n")
+# On the board: the SHA-256 of the first N bytes of ROMFS partition 0, read a block or 1 KB at a time
+_ROM_HASH = ("import vfs, hashlib, binascii\n"
+             "d = vfs.rom_ioctl(2, 0)\n"
+             "h = hashlib.sha256()\n"
+             "n = %d\n"
+             "if hasattr(d, 'readblocks'):\n"
+             " b = bytearray(d.ioctl(5, 0)); i = 0\n"
+             " while n > 0:\n"
+             "  d.readblocks(i, b); h.update(b if n >= len(b) else b[:n]); n -= len(b); i += 1\n"
+             "else:\n"
+             " for o in range(0, n, 1024): h.update(d[o:o + 1024 if o + 1024 < n else n])\n"
+             "print(binascii.hexlify(h.digest()).decode())\n")
+_SAY = {"boot.py": "removing boot.py and old firmware folders", "image": "deploying the ROMFS image",
+        "main.py": "copying main.py", "settings": "copying master.json", "reset": "resetting the board"}
 
 
 def check_firmware(path):
     """Raise DdrError unless `path` looks like an ESP8266 FLASH_2M_ROMFS MicroPython image."""
     p = Path(path)
+    hint = "download %s from %s" % (IMAGE_NAME, FIRMWARE_URL)
+    try:
+        st = p.stat()
+    except OSError as exc:
+        raise DdrError("cannot read the firmware %s: %s" % (path, exc.strerror)) from None
+    if not p.is_file():
+        raise DdrError("the firmware %s is not a file" % path)
+    if not 256 * 1024 <= st.st_size <= 2 * 1024 * 1024:
+        raise DdrError("%s is %d bytes, not an ESP8266 firmware image (256 KB to 2 MB): %s" % (path, st.st_size, hint))
     try:
         data = p.read_bytes()
     except OSError as exc:
         raise DdrError("cannot read the firmware %s: %s" % (path, exc.strerror)) from None
-    hint = "download %s from %s" % (IMAGE_NAME, FIRMWARE_URL)
-    if not 256 * 1024 <= len(data) <= 2 * 1024 * 1024 or data[:1] != b"\xe9":
+    # the ESP8266's v1 image header: magic 0xE9, then the entry point in its instruction RAM (0x4010xxxx); other
+    # Espressif chips share the magic but not that address
+    if data[:1] != b"\xe9" or data[6:8] != b"\x10\x40":
         raise DdrError("%s is not an ESP8266 firmware image: %s" % (path, hint))
     if b"MicroPython" not in data:
         raise DdrError("%s is not a MicroPython firmware: %s" % (path, hint))
@@ -85,32 +120,39 @@ def deploy_commands(port, image, settings=None):
     """The mpremote command lines `ddr deploy` runs for a built romfs.Image, in order, as (step, argv): the
     partition check, boot.py off (the first boot writes one, and it would run with Ctrl-C still on), the image,
     main.py (and the master's settings file), the checks, the reset."""
-    main = [src for src, dst in image.fs_files if dst == "main.py"][0]
+    mains = [src for src, dst in image.fs_files if dst == "main.py"]
+    if not mains:
+        raise DdrError("the %s manifest ships no main.py" % image.path.stem)
+    main = mains[0]
     steps = [
         ("query", _mpremote(port, "romfs", "query")),
-        ("boot.py", _mpremote(port, "exec", "import os; 'boot.py' in os.listdir() and os.remove('boot.py')")),
+        ("boot.py", _mpremote(port, "exec", _CLEAN)),
         ("image", _mpremote(port, "romfs", "deploy", str(image.path))),
         ("main.py", _mpremote(port, "fs", "cp", str(main), ":main.py")),
     ]
     if settings is not None:
         steps.append(("settings", _mpremote(port, "fs", "cp", str(settings), ":master.json")))
+        steps.append(("check settings", _mpremote(port, "sha256sum", ":master.json")))
     steps += [
         ("check main.py", _mpremote(port, "sha256sum", ":main.py")),
+        ("check image", _mpremote(port, "exec", _ROM_HASH % image.size)),
         ("check /rom", _mpremote(port, "exec", "import os; print(sorted(os.listdir('/rom')))")),
         ("reset", _mpremote(port, "reset")),
     ]
     return steps
 
 
-def _run(cmd, what):
+def _run(cmd, what, timeout=600):
     try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        p = subprocess.run(cmd, capture_output=True, text=True, errors="replace", timeout=timeout)
     except subprocess.TimeoutExpired:
-        raise DdrError("%s timed out after 600 s: is the board connected and at its REPL?" % what) from None
+        raise DdrError("%s timed out after %d s: is the board connected, and at its REPL?" % (what, timeout)) from None
     out = p.stdout + p.stderr
     if p.returncode != 0:
-        last = (out.strip().splitlines() or ["exit %d" % p.returncode])[-1]
-        raise DdrError("%s failed: %s" % (what, last))
+        lines = [line.strip() for line in out.strip().splitlines() if line.strip()] or ["exit %d" % p.returncode]
+        # esptool ends with hints; the cause is on its "A fatal error occurred" line (mpremote: the last line)
+        cause = [line for line in lines if "fatal error" in line.lower() or line.startswith("mpremote:")]
+        raise DdrError("%s failed: %s" % (what, (cause or lines)[-1]))
     return out
 
 
@@ -126,10 +168,12 @@ def flash(port, firmware, dry_run=False, say=print):
     m = _SIZE.search(out)
     if not m:
         raise DdrError("esptool did not report the flash size: is %s an ESP8266?" % port)
-    if int(m.group(1)) < MIN_FLASH_MB:
-        raise DdrError("the board has %s MB of flash; FLASH_2M_ROMFS needs at least %d MB (docs/memory.md: 1 MB "
-                       "boards are not supported)" % (m.group(1), MIN_FLASH_MB))
-    say("flash: %s MB; erasing" % m.group(1))
+    flash_size = m.group(1)
+    mb = re.match(r"(\d+)MB$", flash_size)
+    if not mb or int(mb.group(1)) < MIN_FLASH_MB:
+        raise DdrError("the board has %s of flash; FLASH_2M_ROMFS needs at least %d MB (docs/memory.md: 1 MB "
+                       "boards are not supported)" % (flash_size, MIN_FLASH_MB))
+    say("flash: %s; erasing" % flash_size)
     _run(cmds[1], "erasing the flash")
     say("writing %s (%d bytes)" % (firmware, size))
     _run(cmds[2], "writing the firmware")
@@ -153,7 +197,8 @@ def deploy(board, port, dry_run=False, say=print, settings=None):
     main = [src for src, dst in image.fs_files if dst == "main.py"][0]
     for step, cmd in steps:
         if step == "query":
-            out = _run(cmd, "asking the board for its ROMFS partition (fit the GPIO16 jumper and reset, docs/pins.md)")
+            out = _run(cmd, "asking the board for its ROMFS partition (fit the GPIO16 jumper and reset, docs/pins.md)",
+                       timeout=30)
             m = _ROMFS.search(out)
             if not m:
                 raise DdrError("the board has no ROMFS partition: flash the FLASH_2M_ROMFS firmware (ddr flash)")
@@ -164,14 +209,22 @@ def deploy(board, port, dry_run=False, say=print, settings=None):
             want = hashlib.sha256(Path(main).read_bytes()).hexdigest()
             if want not in _run(cmd, "checking main.py"):
                 raise DdrError("main.py on the board does not match %s: deploy again" % main)
+        elif step == "check settings":
+            want = hashlib.sha256(Path(settings).read_bytes()).hexdigest()
+            if want not in _run(cmd, "checking master.json"):
+                raise DdrError("master.json on the board does not match %s: deploy again" % settings)
+        elif step == "check image":
+            want = hashlib.sha256(image.path.read_bytes()).hexdigest()
+            if want not in _run(cmd, "reading the image back"):
+                raise DdrError("the ROMFS image on the board does not match %s: deploy again" % image.path)
         elif step == "check /rom":
             listing = _run(cmd, "listing /rom")
             if "'%s'" % board not in listing:
                 raise DdrError("the board's /rom does not hold the %s package after the deploy: %s" % (
                     board, listing.strip().splitlines()[-1] if listing.strip() else "empty"))
         else:
-            say(step)
-            _run(cmd, step)
+            say(_SAY[step])
+            _run(cmd, _SAY[step])
     say("done: %s deployed (%d bytes of image, main.py checked); remove the GPIO16 jumper and reset to run it"
         % (board, image.size))
     return steps

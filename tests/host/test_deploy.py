@@ -11,9 +11,12 @@ from ddr.cli import main
 from ddr.errors import DdrError
 
 
-def firmware(tmp_path, body=b"MicroPython ESP module with ESP8266 VfsRom", size=600 * 1024, magic=b"\xe9"):
+def firmware(tmp_path, body=b"MicroPython ESP module with ESP8266 VfsRom", size=600 * 1024, magic=b"\xe9",
+             entry=b"\x10\x40"):
+    """An image with the ESP8266 v1 header's magic and an entry point in its instruction RAM (0x4010xxxx)."""
     p = tmp_path / "fw.bin"
-    p.write_bytes(magic + body + b"\xff" * (size - len(body) - 1))
+    head = magic + b"\x03\x02\x40\x04\x00" + entry
+    p.write_bytes(head + body + b"\xff" * (size - len(head) - len(body)))
     return p
 
 
@@ -65,6 +68,7 @@ def test_the_dry_run_prints_the_esptool_commands_and_runs_nothing(tmp_path, caps
 
 @pytest.mark.parametrize("kw, words", [
     ({"magic": b"\x00"}, "not an ESP8266 firmware image"),
+    ({"entry": b"\x08\x40"}, "not an ESP8266 firmware image"),  # an ESP32's entry point
     ({"size": 1000}, "not an ESP8266 firmware image"),
     ({"body": b"ESP module VfsRom"}, "not a MicroPython firmware"),
     ({"body": b"MicroPython ESP module with ESP8266"}, "no ROMFS support"),
@@ -90,12 +94,13 @@ def test_flash_checks_the_flash_size_then_erases_and_writes(tmp_path, fake_tools
     assert all(c[:5] == ["esptool", "--chip", "esp8266", "--port", "/dev/ttyUSB0"] for c in calls())
 
 
-def test_a_board_with_1_mb_of_flash_is_not_erased(tmp_path, fake_tools):
+@pytest.mark.parametrize("size", ["1MB", "512KB", "Unknown"])
+def test_a_board_with_less_than_2_mb_of_flash_is_not_erased(tmp_path, fake_tools, size):
     calls, answer = fake_tools
-    answer({"flash-id": "Detected flash size: 1MB"})
+    answer({"flash-id": "Detected flash size: %s" % size})
     with pytest.raises(DdrError) as e:
         deploy.flash("/dev/ttyUSB0", firmware(tmp_path), say=lambda s: None)
-    assert "1 MB of flash" in str(e.value) and len(calls()) == 1
+    assert "%s of flash" % size in str(e.value) and len(calls()) == 1
 
 
 def test_deploy_dry_run_builds_the_image_and_prints_the_mpremote_commands(capsys, fake_tools):
@@ -112,13 +117,27 @@ def test_deploy_runs_every_step_and_checks_main_py(fake_tools):
     calls, answer = fake_tools
     deploy.deploy("master", "/dev/ttyUSB1", dry_run=True, say=lambda s: None)  # builds the image and main.py
     digest = hashlib.sha256((BUILD / "master-fs" / "main.py").read_bytes()).hexdigest()
+    image = hashlib.sha256((BUILD / "master.romfs").read_bytes()).hexdigest()
     answer({"romfs query": "ROMFS0 partition has size 327680 bytes (80 blocks of 4096 bytes each)",
-            "sha256sum": digest, "listdir": "['common', 'master']"})
+            "sha256sum": digest, "hashlib": image, "listdir('/rom')": "['common', 'master']"})
     deploy.deploy("master", "/dev/ttyUSB1", say=lambda s: None)
     steps = [c[3:5] for c in calls()]  # (after the tool's name, "connect" and the port)
     assert all(c[:3] == ["mpremote", "connect", "/dev/ttyUSB1"] for c in calls())
     assert steps == [["romfs", "query"], ["exec", steps[1][1]], ["romfs", "deploy"], ["fs", "cp"],
-                     ["sha256sum", ":main.py"], ["exec", steps[5][1]], ["reset"]]
+                     ["sha256sum", ":main.py"], ["exec", steps[5][1]], ["exec", steps[6][1]], ["reset"]]
+    assert "slave" in steps[1][1] and "boot.py" in steps[1][1]  # old firmware folders and boot.py go
+
+
+def test_an_image_that_did_not_arrive_intact_is_an_error(fake_tools):
+    from ddr.romfs import BUILD
+
+    calls, answer = fake_tools
+    deploy.deploy("slave", "/dev/ttyUSB1", dry_run=True, say=lambda s: None)
+    digest = hashlib.sha256((BUILD / "slave-fs" / "main.py").read_bytes()).hexdigest()
+    answer({"romfs query": "ROMFS0 partition has size 327680 bytes", "sha256sum": digest, "hashlib": "0" * 64})
+    with pytest.raises(DdrError) as e:
+        deploy.deploy("slave", "/dev/ttyUSB1", say=lambda s: None)
+    assert "ROMFS image on the board does not match" in str(e.value)
 
 
 def test_a_board_without_a_romfs_partition_is_told_to_flash(fake_tools):
@@ -127,6 +146,24 @@ def test_a_board_without_a_romfs_partition_is_told_to_flash(fake_tools):
     with pytest.raises(DdrError) as e:
         deploy.deploy("slave", "/dev/ttyUSB1", say=lambda s: None)
     assert "ddr flash" in str(e.value) and len(calls()) == 1
+
+
+def test_the_deploy_dry_run_prints_exactly_the_command_lines(capsys, fake_tools):
+    from ddr import romfs
+
+    assert main(["deploy", "slave", "--port", "/dev/ttyUSB1", "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    image = romfs.BUILD / "slave.romfs"
+    mp = deploy.tool("mpremote")
+    steps = deploy.deploy_commands("/dev/ttyUSB1", romfs.build("slave"))
+    assert [name for name, _ in steps] == ["query", "boot.py", "image", "main.py", "check main.py", "check image",
+                                           "check /rom", "reset"]
+    for line in ("%s connect /dev/ttyUSB1 romfs query" % mp,
+                 "%s connect /dev/ttyUSB1 romfs deploy %s" % (mp, image),
+                 "%s connect /dev/ttyUSB1 fs cp %s :main.py" % (mp, romfs.BUILD / "slave-fs" / "main.py"),
+                 "%s connect /dev/ttyUSB1 sha256sum :main.py" % mp,
+                 "%s connect /dev/ttyUSB1 reset" % mp):
+        assert line in out.splitlines()
 
 
 def test_a_main_py_that_did_not_arrive_intact_is_an_error(fake_tools):
@@ -145,7 +182,10 @@ def test_the_master_settings_file_is_checked_then_copied(tmp_path, fake_tools):
     good.write_text('{"controller": "kanayama", "w_max_rad_s": 30.0}')
     deploy.deploy("master", "/dev/ttyUSB1", dry_run=True, say=lambda s: None)
     digest = hashlib.sha256((BUILD / "master-fs" / "main.py").read_bytes()).hexdigest()
-    answer({"romfs query": "ROMFS0 partition has size 327680 bytes", "sha256sum": digest, "listdir": "['master']"})
+    image = hashlib.sha256((BUILD / "master.romfs").read_bytes()).hexdigest()
+    both = digest + "\n" + hashlib.sha256(good.read_bytes()).hexdigest()  # (one answer for both sha256sums)
+    answer({"romfs query": "ROMFS0 partition has size 327680 bytes", "sha256sum": both, "hashlib": image,
+            "listdir('/rom')": "['master']"})
     deploy.deploy("master", "/dev/ttyUSB1", say=lambda s: None, settings=str(good))
     assert [str(good), ":master.json"] in [c[-2:] for c in calls()]
     for text, words in (('{"loop_hz": 100}', "loop_hz"), ("[1, 2]", "JSON object"), ("{", "not JSON"),
