@@ -544,7 +544,7 @@ def _budget_verdict(r):
 def cmd_flash(args):
     from ddr import deploy
 
-    deploy.flash(args.port, args.firmware, dry_run=args.dry_run)
+    deploy.flash(args.port, args.firmware, dry_run=args.dry_run, baud=args.baud, flash_mode=args.flash_mode)
     return 0
 
 
@@ -731,6 +731,10 @@ def build_parser():
     fl.add_argument("--port", required=True, help="the board's serial port, e.g. /dev/ttyUSB0")
     fl.add_argument("--firmware", required=True, metavar="BIN", help="the MicroPython image to write")
     fl.add_argument("--dry-run", action="store_true", help="check the image and print the esptool commands only")
+    fl.add_argument("--baud", type=int, choices=(115200, 230400, 460800, 921600), default=460800,
+                    help="write speed (default 460800; 115200 if writing fails)")
+    fl.add_argument("--flash-mode", choices=("qio", "qout", "dio", "dout"),
+                    help="SPI flash mode to write (default: the image's; some NodeMCU boards need dout)")
     fl.set_defaults(func=cmd_flash)
 
     dp = sub.add_parser("deploy", help="a board's firmware (ROMFS image and main.py) onto it with mpremote",

@@ -77,12 +77,14 @@ def _esptool(port, *args):
     return [tool("esptool"), "--chip", "esp8266", "--port", port] + list(args)
 
 
-def flash_commands(port, firmware):
-    """The esptool command lines `ddr flash` runs: the flash size check, the erase, the write."""
+def flash_commands(port, firmware, baud=BAUD, flash_mode=None):
+    """The esptool command lines `ddr flash` runs: the flash size check, the erase, the write (some NodeMCU boards
+    need flash_mode "dout", and a poor cable a lower baud)."""
+    mode = ["--flash-mode", flash_mode] if flash_mode else []
     return [
         _esptool(port, "flash-id"),
         _esptool(port, "erase-flash"),
-        _esptool(port, "--baud", str(BAUD), "write-flash", "--flash-size", "detect", "0", str(firmware)),
+        _esptool(port, "--baud", str(baud), "write-flash", "--flash-size", "detect", *mode, "0", str(firmware)),
     ]
 
 
@@ -156,9 +158,9 @@ def _run(cmd, what, timeout=600):
     return out
 
 
-def flash(port, firmware, dry_run=False, say=print):
+def flash(port, firmware, dry_run=False, say=print, baud=BAUD, flash_mode=None):
     size = check_firmware(firmware)
-    cmds = flash_commands(port, firmware)
+    cmds = flash_commands(port, firmware, baud, flash_mode)
     if dry_run:
         say("# %s: %d bytes, an ESP8266 MicroPython image with ROMFS support" % (firmware, size))
         for c in cmds:

@@ -197,3 +197,14 @@ def test_the_master_settings_file_is_checked_then_copied(tmp_path, fake_tools):
         assert words in str(e.value)
     with pytest.raises(DdrError):
         deploy.deploy("slave", "/dev/ttyUSB1", say=lambda s: None, settings=str(good))
+
+
+def test_flash_takes_a_lower_baud_and_a_flash_mode(tmp_path, capsys, fake_tools):
+    fw = firmware(tmp_path)
+    assert main(["flash", "--port", "/dev/ttyUSB0", "--firmware", str(fw), "--baud", "115200", "--flash-mode", "dout",
+                 "--dry-run"]) == 0
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last.endswith("--baud 115200 write-flash --flash-size detect --flash-mode dout 0 %s" % fw)
+    with pytest.raises(SystemExit) as e:  # argparse refuses it: usage and one line
+        main(["flash", "--port", "/dev/ttyUSB0", "--firmware", str(fw), "--baud", "12"])
+    assert e.value.code == 2
