@@ -118,14 +118,19 @@ def check_settings(board, path):
     return doc
 
 
+def _main_py(image):
+    """The host file the image's board runs as main.py (from its manifest)."""
+    mains = [src for src, dst in image.fs_files if dst == "main.py"]
+    if not mains:
+        raise DdrError("the %s manifest ships no main.py" % image.path.stem)
+    return mains[0]
+
+
 def deploy_commands(port, image, settings=None):
     """The mpremote command lines `ddr deploy` runs for a built romfs.Image, in order, as (step, argv): the
     partition check, boot.py off (the first boot writes one, and it would run with Ctrl-C still on), the image,
     main.py (and the master's settings file), the checks, the reset."""
-    mains = [src for src, dst in image.fs_files if dst == "main.py"]
-    if not mains:
-        raise DdrError("the %s manifest ships no main.py" % image.path.stem)
-    main = mains[0]
+    main = _main_py(image)
     steps = [
         ("query", _mpremote(port, "romfs", "query")),
         ("boot.py", _mpremote(port, "exec", _CLEAN)),
@@ -196,7 +201,7 @@ def deploy(board, port, dry_run=False, say=print, settings=None):
         for _, c in steps:
             say(" ".join(_quote(a) for a in c))
         return steps
-    main = [src for src, dst in image.fs_files if dst == "main.py"][0]
+    main = _main_py(image)
     for step, cmd in steps:
         if step == "query":
             out = _run(cmd, "asking the board for its ROMFS partition (fit the GPIO16 jumper and reset, docs/pins.md)",
