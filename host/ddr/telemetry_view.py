@@ -1,0 +1,101 @@
+# The slave's live telemetry for people: a one-line status (the console's status bar, plain `watch` lines) and a
+# table that rich.live refreshes in place on a terminal.
+import time
+
+from common import messages as M
+from ddr import wire_text
+
+REFRESH_S = 0.1  # how often the view redraws (TELEMETRY comes at 50 Hz)
+STALE_S = 1.0  # telemetry older than this (host clock) is shown as stale
+
+
+def _tlm(link):
+    msg = link.latest.get(M.TELEMETRY)
+    return msg.fields() if msg is not None else None
+
+
+def _age(link, msg_id):
+    msg = link.latest.get(msg_id)
+    return None if msg is None else time.monotonic() - msg.t_rx
+
+
+def status_line(link, msg=None):
+    """'ARMED flags none | sp 20.00 -20.00 w 19.98 -19.97 rad/s | duty 512 -510 | rx 1204 bad 0 gap 0'."""
+    t = msg.fields() if msg is not None else _tlm(link)
+    st = link.stats()
+    bad = sum(v for k, v in st.items() if k not in ("received", "seq_gap"))
+    tail = "rx %d bad %d gap %d" % (st["received"], bad, st["seq_gap"])
+    if t is None:
+        return "no telemetry yet | " + tail
+    stale = " (stale)" if (_age(link, M.TELEMETRY) or 0.0) > STALE_S else ""
+    return "%s%s flags %s | sp %.2f %.2f w %.2f %.2f rad/s | duty %d %d | %s" % (
+        wire_text.mode_name(t["mode"]), stale, wire_text.flag_names(t["flags"]), t["sp_l_crad_s"] / 100.0,
+        t["sp_r_crad_s"] / 100.0, t["w_l_crad_s"] / 100.0, t["w_r_crad_s"] / 100.0, t["duty_l"], t["duty_r"], tail)
+
+
+def plain_line(link, msg=None):
+    """One `watch` line off a terminal: the slave's clock, then the status line (of msg, default the newest)."""
+    t = msg.fields() if msg is not None else _tlm(link)
+    return ("t %.2f s " % (t["t_ms"] / 1000.0) if t else "") + status_line(link, msg)
+
+
+def table(link):
+    """A rich Table of the newest telemetry, heartbeat and link statistics from both ends."""
+    from rich.table import Table
+
+    tab = Table(title="slave telemetry", show_header=True, header_style="bold")
+    tab.add_column("")
+    tab.add_column("left", justify="right")
+    tab.add_column("right", justify="right")
+    t = _tlm(link)
+    if t is None:
+        tab.add_row("no telemetry yet", "", "")
+        return tab
+    age = _age(link, M.TELEMETRY) or 0.0
+    tab.add_row("mode", wire_text.mode_name(t["mode"]) + (" (stale %.1f s)" % age if age > STALE_S else ""), "")
+    tab.add_row("flags", wire_text.flag_names(t["flags"]), "")
+    tab.add_row("saturated", "yes" if t["flags"] & M.FLAG_SATURATED else "no", "")
+    tab.add_row("setpoint, rad/s", "%.2f" % (t["sp_l_crad_s"] / 100.0), "%.2f" % (t["sp_r_crad_s"] / 100.0))
+    tab.add_row("speed, rad/s", "%.2f" % (t["w_l_crad_s"] / 100.0), "%.2f" % (t["w_r_crad_s"] / 100.0))
+    tab.add_row("duty (of 1023)", str(t["duty_l"]), str(t["duty_r"]))
+    tab.add_row("counts", str(t["count_l"]), str(t["count_r"]))
+    tab.add_row("slave clock, s", "%.2f" % (t["t_ms"] / 1000.0), "")
+    hb = link.latest.get(M.HEARTBEAT)
+    if hb is not None:
+        f = hb.fields()
+        tab.add_row("last error", wire_text.error_name(f["last_err"]), "")
+    ls = link.latest.get(M.LINK_STATS)
+    if ls is not None:
+        tab.add_row("slave rx", wire_text.fields_text(M.LINK_STATS, ls.values).replace("=", " "), "")
+    st = link.stats()
+    tab.add_row("host rx", " ".join("%s %d" % kv for kv in st.items()), "")
+    return tab
+
+
+def watch(session, seconds, out_is_terminal):
+    """Show the telemetry for `seconds` (0: until Ctrl-C): a live table on a terminal, else a line per refresh."""
+    n = int(round(seconds / REFRESH_S)) if seconds > 0 else -1
+    link = session.require_link()
+    if not out_is_terminal:
+        last = link.latest.get(M.TELEMETRY)
+        while n:
+            session.sleep(REFRESH_S)
+            t_ms = last.values[0] if last is not None else -1
+            last = link.wait_for(lambda m: m.msg_id == M.TELEMETRY and m.values[0] > t_ms, 0.5, past=True) or last
+            session.say(plain_line(link, last))
+            n -= 1
+        return
+    from rich.console import Console
+    from rich.live import Live
+
+    try:
+        with Live(table(link), console=Console(file=session.out), refresh_per_second=1.0 / REFRESH_S,
+                  transient=False) as live:
+            while n:
+                session.sleep(REFRESH_S)
+                if session.lost():
+                    break
+                live.update(table(link))
+                n -= 1
+    except KeyboardInterrupt:  # Ctrl-C ends the view, not the console
+        pass
