@@ -582,6 +582,20 @@ def cmd_bench(args):
     return 0
 
 
+def cmd_console(args):
+    from ddr import console, console_slave, ports
+
+    url = args.port or ports.default_port()
+    return console.run([console_slave.TABLE], url, open_link=console.open_serial(baudrate=args.baud))
+
+
+def cmd_monitor(args):
+    from ddr import monitor, ports
+
+    return monitor.run(args.port or ports.default_port(), count=args.count, duration=args.duration,
+                       baudrate=args.baud)
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="ddr", description="Host tools for the two-ESP8266 differential-drive robot.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -748,6 +762,31 @@ def build_parser():
     dp.add_argument("--settings", metavar="master.json", help="master: a settings file (master/config.py's keys) to "
                     "copy as :master.json, checked first as the board checks it")
     dp.set_defaults(func=cmd_deploy)
+
+    co = sub.add_parser("console", help="an interactive console for the slave: modes, speeds, gains, live telemetry",
+                        description="Commands for every message the host sends the slave (arm, speed, duty, gains, "
+                        "config, estop, clear, ...), with names for modes, flags and results, Tab completion, history "
+                        "and a live telemetry view (watch). Commands come from stdin when it is not a terminal; the "
+                        "exit code is 1 if any of them failed. Leaving disarms an ARMED or BENCH slave.",
+                        epilog="Example: ddr console --port /dev/ttyUSB0, or printf 'arm\\nspeed 10 10 --for 2\\n"
+                        "status\\n' | ddr console --port /dev/pts/3 (the path ddr sim serve prints)")
+    co.add_argument("--port", metavar="URL", help="any pyserial URL: /dev/ttyUSB0, COM3, socket://robot:2323 "
+                    "(default: the one USB serial port present)")
+    co.add_argument("--baud", type=COUNT, default=115200, help="serial speed (default 115200, the slave's)")
+    co.set_defaults(func=cmd_console)
+
+    mo = sub.add_parser("monitor", help="print every protocol frame that arrives on a port, one line each",
+                        description="Decodes the binary protocol (docs/protocol.md) off a port and prints each frame: "
+                        "time since start (s), direction when the message tells it, name, seq and fields by name "
+                        "(modes, flags, results named). Sends nothing. On exit it prints the rejected-frame counters "
+                        "to stderr.",
+                        epilog="Example: ddr monitor --port /dev/ttyUSB0 --count 20, or ddr monitor --port "
+                        "socket://robot:2323 | grep TELEMETRY")
+    mo.add_argument("--port", metavar="URL", help="any pyserial URL (default: the one USB serial port present)")
+    mo.add_argument("--baud", type=COUNT, default=115200, help="serial speed (default 115200)")
+    mo.add_argument("--count", type=COUNT, help="stop after N frames (default: run until Ctrl-C)")
+    mo.add_argument("--duration", type=POSITIVE, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
+    mo.set_defaults(func=cmd_monitor)
 
     bench = sub.add_parser("bench", help="performance figures (simulator speed, handler cost, CPU and RAM budgets)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
