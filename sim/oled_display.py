@@ -1,0 +1,147 @@
+# The simulated OLED: an SSD1306 on an I2C bus as the master's status page uses them (master/oled.py), its panel's
+# RAM, and that RAM as a PNG. Runs under CPython and the MicroPython unix port (the PNG under CPython only).
+#
+# `framebuf` is built into MicroPython; under CPython this module puts sim/cpython (the stand-in, same pixels) on
+# sys.path first, so import it before master.oled there.
+try:
+    import framebuf
+except ImportError:  # CPython
+    import os as _os
+    import sys as _sys
+
+    _sys.path.append(_os.path.join(_os.path.dirname(_os.path.abspath(__file__)), "cpython"))
+    import framebuf
+
+ADDR = 0x3C  # the SSD1306's I2C address (SA0 low), the driver's default
+ENODEV = 19  # what SoftI2C raises when no device acknowledges its address
+PNG_SCALE = 4  # each display pixel as a 4 x 4 block: 512 x 256
+
+
+class SimI2c:
+    """machine.SoftI2C's writeto / writevto with an SSD1306 on the bus (or none: present=False, every write raises
+    OSError(ENODEV) as the port's does). The display's controller is modelled as far as the page needs: command
+    streams (control byte 0x00) and single commands (0x80) with SET_COL_ADDR / SET_PAGE_ADDR, and data (0x40)
+    written in horizontal addressing into `ram` (128 x 8 pages, MONO_VLSB like the framebuffer)."""
+
+    def __init__(self, present=True, addr=ADDR):
+        self.present = present
+        self.addr = addr
+        self.ram = bytearray(1024)
+        self.writes = 0  # transactions (start .. stop)
+        self.bytes = 0  # bytes after the address byte
+        self._cols = [0, 127]
+        self._pages = [0, 7]
+        self._col = 0
+        self._page = 0
+        self._args = []  # the command being gathered
+        self._cmds = bytearray()
+
+    def writeto(self, addr, buf, stop=True):
+        self.writevto(addr, (buf,), stop)
+        return len(buf)
+
+    def writevto(self, addr, vector, stop=True):
+        if not self.present or addr != self.addr:
+            raise OSError(ENODEV)
+        self.writes += 1
+        data = bytearray()
+        for b in vector:
+            data.extend(b)
+        self.bytes += len(data)
+        if not data:
+            return
+        control = data[0]
+        if control == 0x40:
+            for v in data[1:]:
+                self._data(v)
+        elif control == 0x00:
+            for v in data[1:]:
+                self._command(v)
+        else:  # Co=1 pairs: control 0x80, one command byte
+            for i in range(0, len(data) - 1, 2):
+                self._command(data[i + 1])
+
+    def _command(self, v):
+        self._cmds.append(v)
+        c = self._cmds
+        if c[0] in (0x21, 0x22):  # SET_COL_ADDR / SET_PAGE_ADDR: start, end; the pointer goes to start
+            if len(c) < 3:
+                return
+            if c[0] == 0x21:
+                self._cols = [c[1] & 0x7F, c[2] & 0x7F]
+                self._col = self._cols[0]
+            else:
+                self._pages = [c[1] & 7, c[2] & 7]
+                self._page = self._pages[0]
+        elif c[0] in (0x81, 0x20, 0xA8, 0xD3, 0xD5, 0xD9, 0xDA, 0xDB, 0x8D):  # one argument each
+            if len(c) < 2:
+                return
+        self._cmds = bytearray()
+
+    def _data(self, v):
+        self.ram[self._page * 128 + self._col] = v
+        if self._col < self._cols[1]:
+            self._col += 1
+            return
+        self._col = self._cols[0]
+        self._page = self._page + 1 if self._page < self._pages[1] else self._pages[0]
+
+
+class SimDisplay(framebuf.FrameBuffer):
+    """ssd1306.SSD1306_I2C(width, height, i2c) as the page uses it: a MONO_VLSB FrameBuffer over `buffer`, with
+    `addr`; its constructor talks to the display as the driver's does (so a missing one raises OSError) and leaves
+    it cleared."""
+
+    def __init__(self, width, height, i2c, addr=ADDR):
+        self.width = width
+        self.height = height
+        self.i2c = i2c
+        self.addr = addr
+        self.buffer = bytearray(height // 8 * width)
+        super().__init__(self.buffer, width, height, framebuf.MONO_VLSB)
+        i2c.writeto(addr, b"\x80\xae")  # DISPLAY_OFF, the driver's first command
+        i2c.writeto(addr, b"\x00\x20\x00\x21\x00\x7f\x22\x00\x07")  # horizontal addressing, the whole screen
+        i2c.writevto(addr, (b"\x40", self.buffer))  # show(): the cleared buffer
+        i2c.writeto(addr, b"\x80\xaf")  # DISPLAY_ON
+
+
+def png_bytes(ram, width=128, height=64, scale=PNG_SCALE):
+    """A width x height MONO_VLSB page (the SSD1306's RAM) as a PNG: 8-bit grey, lit pixels white, each pixel a
+    scale x scale block. CPython only."""
+    import struct
+    import zlib
+
+    rows = []
+    for y in range(height):
+        band = (y >> 3) * width
+        bit = 1 << (y & 7)
+        row = bytearray()
+        for x in range(width):
+            row.extend((b"\xff" if ram[band + x] & bit else b"\x00") * scale)
+        rows.extend([b"\x00" + bytes(row)] * scale)  # filter type 0 per scanline
+
+    def chunk(kind, body):
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+
+    head = struct.pack(">IIBBBBB", width * scale, height * scale, 8, 0, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", head) + chunk(b"IDAT", zlib.compress(b"".join(rows), 9))
+            + chunk(b"IEND", b""))
+
+
+def write_png(path, ram, scale=PNG_SCALE):
+    """png_bytes(ram) to path, atomically (a temporary file beside it, then os.replace). Returns path."""
+    import os
+    import tempfile
+
+    data = png_bytes(ram, scale=scale)
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".oled-", suffix=".png", dir=d)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
