@@ -5,31 +5,46 @@
 # the loop idling), each byte read, each frame handled, each frame written. Passes with nothing to do (no byte
 # waiting, the tick not due) are fast-forwarded, never beyond `horizon` (what is known of the line from the slave).
 import math
+import random
 
+from common import auth
 from common import messages as M
+from master.host_link import HostLink
 from master.node import RUNNING, MasterNode
 from sim.cpu import CpuAccount, board_costs
 from sim.hal import SimClock
 from sim.uart import SimUart
 
+BACKGROUND_STEP_US = 1000.0  # with a host link or a display, idle passes are fast-forwarded at most this far
 START_TICKS = (1 << 30) - 2_000_000  # its own clock, 1 s away from the slave's: they never share a phase
 _RX_PATH = {M.TELEMETRY: "master_rx_TELEMETRY", M.HEARTBEAT: "master_rx_HEARTBEAT", M.ACK: "master_rx_ACK"}
+# the host link's work, from its counters: socket reads, HMAC checks, frames handled, frames sent, goals planned
+_HOST_PATHS = ("master_host_read", "master_host_auth", "master_host_rx", "master_host_tx", "master_host_plan")
 _TX_PATH = {M.SET_SPEED: "master_tx_SET_SPEED", M.HEARTBEAT: "master_tx_HEARTBEAT"}
 
 
 class MasterSim:
     def __init__(self, rx_line, tx_line, config=None, cpu="central", cpu_factor=1.0, start_ticks_us=START_TICKS,
-                 exact_passes=False):
-        """rx_line: the slave's line to the master; tx_line: the master's to the slave (sim.uart.UartLine)."""
+                 exact_passes=False, listener=None, key=None, seed=0):
+        """rx_line: the slave's line to the master; tx_line: the master's to the slave (sim.uart.UartLine).
+        listener: the host link's listening socket (sim/net.py), key: its link key (None: read-only)."""
         self.clock = SimClock(start_ticks_us)
         self.rx = rx_line
         self.uart = SimUart(self.clock, rx_line, tx_line)
         self.config = dict(config or {})
         self.node = MasterNode(self.uart, self.clock, self.config)
+        self.host = None
+        if listener is not None:
+            rng = random.Random(seed)
+            self.host = HostLink(self.node, listener, None if key is None else auth.pads(key),
+                                 lambda n: bytes(rng.getrandbits(8) for _ in range(n)),
+                                 self.node.cfg["host_timeout_ms"])
+            self.node.host = self.host
         self.costs = board_costs(cpu, cpu_factor)
         self.cpu = CpuAccount(self.costs)
         self.exact_passes = exact_passes
         self.t_us = 0.0
+        self._bg_next = 0.0
         self.last_tick_us = 0.0
         self._frames = []
         parser = self.node.link.parser
@@ -60,6 +75,12 @@ class MasterSim:
         if t < due and not self.exact_passes:
             arrive = self.rx.next_arrival()
             until = min(due, arrive, horizon)
+            if self.node.host is not None or self.node.oled is not None:  # their work is done in idle passes
+                if t >= self._bg_next:
+                    self._bg_next = t + BACKGROUND_STEP_US
+                    until = t  # this one runs
+                else:
+                    until = min(until, self._bg_next)
             if until > t:
                 per = self.costs["master_pass_idle"]
                 k = max(1, math.ceil((until - t) / per - 1e-9))
@@ -73,6 +94,9 @@ class MasterSim:
         self._frames.clear()
         node = self.node
         running = node.mode == RUNNING  # (a tick that ends the goal ran the follower all the same)
+        host = self.host
+        if host is not None:
+            h0 = (host.reads, host.checked, host.frames + host.refused, host.sent, host.planned)
         ticked = node.poll()
         cpu.passes += 1
         cpu.polled += 1
@@ -87,6 +111,11 @@ class MasterSim:
             work += c(_RX_PATH.get(msg_id, "master_rx_ACK"))
         for msg_id in uart.writes:
             work += c(_TX_PATH.get(msg_id, "tx_ACK"))
+        if host is not None:
+            now = (host.reads, host.checked, host.frames + host.refused, host.sent, host.planned)
+            for path, a, b in zip(_HOST_PATHS, h0, now):
+                if b > a:
+                    work += c(path, b - a)
         work += uart.wait_us
         uart.wait_us = 0.0
         if ticked:

@@ -12,12 +12,13 @@ except ImportError:  # CPython: const is the identity
 
 VERSION = const(1)
 FLAG_ACK_REQ = const(0x01)
-FLAG_AUTH = const(0x02)  # reserved for the host link's authentication; not accepted on this build
-_KNOWN_FLAGS = const(FLAG_ACK_REQ)
+FLAG_AUTH = const(0x02)  # the host link's authenticated frames: a trailer before the CRC (common/auth.py)
 HEADER = const(4)
 MAX_PAYLOAD = const(32)
+AUTH_TRAILER = const(12)  # counter u32 + 8 bytes of MAC (common/auth.py)
 MAX_BODY = const(HEADER + MAX_PAYLOAD + 2)
 MAX_WIRE = const(MAX_BODY + 3)  # COBS adds one byte (bodies are shorter than 254), plus the two delimiters
+MAX_WIRE_AUTH = const(MAX_WIRE + AUTH_TRAILER)
 _MAX_COBS = const(MAX_BODY + 1)  # the most bytes a valid frame has between its delimiters
 PAYLOAD_AT = const(2 + HEADER)  # where encode() builds the payload in its output buffer
 
@@ -77,9 +78,10 @@ def crc16(data):
     return lo | hi << 8
 
 
-def encode(msg_id, seq, payload, n, schema, out, flags):
+def encode(msg_id, seq, payload, n, schema, out, flags, tail=0):
     """Frame payload[0:n] into out (a bytearray of MAX_WIRE or more): 0x00 | COBS(body) | 0x00. Returns the length.
     payload None: it is already in place at out[PAYLOAD_AT:] (what Encoder does: struct.pack_into there, no copy).
+    tail: bytes already in place after the payload that the CRC covers too (an authenticated frame's trailer).
     Allocation-free, and Python work per zero byte of the body rather than per byte (find() runs in C): the body is
     built at out[2:], so COBS only has to turn each 0x00 into the distance to the next one, and add out[1]."""
     b = 2
@@ -90,7 +92,7 @@ def encode(msg_id, seq, payload, n, schema, out, flags):
     if payload is not None:
         for i in range(n):
             out[PAYLOAD_AT + i] = payload[i]
-    end = PAYLOAD_AT + n
+    end = PAYLOAD_AT + n + tail
     # the CRC over the body, then over the schema byte (crc16() inline: a call costs the board more than a byte)
     lo_t = _CRC_LO
     hi_t = _CRC_HI
@@ -123,11 +125,15 @@ class Parser:
     The board reads with pump() (one byte at a time: the ESP8266's UART.readinto waits for a 1 ms gap after the last
     byte when asked for more than it has); the host feeds whole chunks with feed()."""
 
-    def __init__(self, on_frame, schemas, sizes):
+    def __init__(self, on_frame, schemas, sizes, auth=False):
+        """auth: frames may carry FLAG_AUTH and its trailer (the host link; on_frame checks it). Elsewhere such a
+        frame is refused as an unknown flag."""
         self.on_frame = on_frame
         self._schemas = schemas  # bytes/bytearray of 256: schema byte per msg_id
         self._sizes = sizes  # bytes/bytearray of 256: payload length per msg_id, 255 = unknown id
-        self._acc = bytearray(_MAX_COBS)  # COBS bytes of the frame being received, decoded in place
+        self._flags = FLAG_ACK_REQ | FLAG_AUTH if auth else FLAG_ACK_REQ  # the flag bits this link knows
+        self._acc = bytearray(_MAX_COBS + AUTH_TRAILER if auth else _MAX_COBS)  # COBS bytes of the frame being
+        # received, decoded in place
         self._body = memoryview(self._acc)[1:]  # the decoded body: the first code byte is dropped
         self._n = 0
         self._skip = False  # overflowed: discard until the next delimiter
@@ -220,7 +226,7 @@ class Parser:
             self.bad_len += 1
             return
         vf = acc[1]
-        if vf >> 4 != VERSION or vf & 0x0F & ~_KNOWN_FLAGS:
+        if vf >> 4 != VERSION or vf & 0x0F & ~self._flags:
             self.bad_version += 1
             return
         msg_id = acc[2]
@@ -228,10 +234,12 @@ class Parser:
         if size == 255:
             self.unknown_id += 1
             return
-        if acc[4] != size or w != HEADER + size + 2:
+        end = 1 + HEADER + size
+        if vf & FLAG_AUTH:
+            end += AUTH_TRAILER
+        if acc[4] != size or w != end + 1:
             self.bad_len += 1
             return
-        end = 1 + HEADER + size
         lo_t = _CRC_LO  # crc16() inline, as in encode()
         hi_t = _CRC_HI
         lo = 0xFF

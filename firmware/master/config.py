@@ -34,9 +34,11 @@ DEFAULTS = {
     "k_turn": 12.0,  # 1/s: turn rate per rad of heading error near the end of a turn
     "tol_m": 0.005,  # a stopping end is reached within this (and below 2 cm/s)
     "corner_radius_m": 0.05,  # corners driven through are rounded by arcs of this radius
+    "host_port": 2323,  # the host link's TCP port (Wi-Fi)
+    "host_timeout_ms": 500,  # the controlling client is lost after this long without an authenticated frame
 }
 
-_INTEGERS = ("encoder_lines", "loop_hz", "ttl_ms")
+_INTEGERS = ("encoder_lines", "loop_hz", "ttl_ms", "host_port", "host_timeout_ms")
 
 
 def _check(cfg, key, lo, hi):
@@ -78,6 +80,8 @@ def merged(overrides):
     _check(cfg, "kth", 0.0, 200.0)
     _check(cfg, "k_along", 0.0, 50.0)
     _check(cfg, "lag_s", 0.0, 0.3)
+    _check(cfg, "host_port", 1, 65535)
+    _check(cfg, "host_timeout_ms", 200, 5000)
     _check(cfg, "wheel_decel_rad_s2", 1.0, 5000.0)
     _check(cfg, "k_turn", 0.5, 100.0)
     _check(cfg, "tol_m", 0.0005, 0.1)

@@ -42,6 +42,10 @@ F_CRASH = 7  # the master's loop raised
 F_STUCK = 8  # a leg of the goal made no progress for 3 s (goal.py)
 LOST_MS = 200  # ten telemetry frames missed
 _HEARTBEAT_TICKS = const(10)  # 5 Hz at 50 Hz
+# The host link's reads and the OLED's units of work run in passes that leave at least this much before the next
+# tick (board us: an HMAC check and a frame handled, or a unit of the display's work; docs/cpu.md). Late by
+# a little if a frame needs more: the tick is late, never skipped.
+_BACKGROUND_US = const(3000)
 
 
 class MasterNode:
@@ -77,6 +81,8 @@ class MasterNode:
         self._want = -1  # slave mode being requested (-1: none)
         self._boot_step = 0
         self._clearing = False
+        self.host = None  # master.host_link.HostLink, when the board has Wi-Fi
+        self.oled = None  # master.oled's status page, when a display answered
 
     # commands (the host link calls these; each returns an ACK result) -----------------------------------------
 
@@ -125,6 +131,12 @@ class MasterNode:
         self._clearing = True
         return M.OK
 
+    def rehandshake(self):
+        """After the slave's configuration changed (its decode mode with it): back through BOOT's handshake."""
+        if self.mode == IDLE:
+            self.mode = BOOT
+            self._boot_step = 1
+
     def pose(self):
         o = self.odometry
         return o.x, o.y, o.heading()
@@ -138,7 +150,12 @@ class MasterNode:
             if clock.ticks_diff(self._next, clock.ticks_us()) <= 0:
                 self._tick()
                 return True
-            self.link.receive()
+            if self.link.receive() or clock.ticks_diff(self._next, clock.ticks_us()) < _BACKGROUND_US:
+                return False
+            if self.host is not None and self.host.poll():  # (it reads only every few ms)
+                return False
+            if self.oled is not None:
+                self.oled.step(self)
             return False
         except Exception:
             if self.reraise:
@@ -190,6 +207,8 @@ class MasterNode:
             link.send_speed(int(w[0] * 100.0), int(w[1] * 100.0), self.cfg["ttl_ms"])
         if self.ticks % _HEARTBEAT_TICKS == 0:
             link.send_heartbeat(clock.ticks_diff(clock.ticks_ms(), self._t0), self.mode, self.fault, 0)
+        if self.host is not None:
+            self.host.tick()
 
     def _check_link(self):
         link = self.link

@@ -36,7 +36,7 @@ class SlaveLink:
         self._on_telemetry = on_telemetry  # f(count_l, count_r): the odometry's update
         self._on_reboot = on_reboot  # f(): the slave restarted (its counts begin again at 0)
         self.tx = M.Encoder()
-        self.parser = frame.Parser(self._on_frame, M.SCHEMAS, M.SIZES)
+        self.parser = frame.Parser(self._on_frame, M.SCHEMAS, M.UART_SIZES)
         self._one = bytearray(1)
         self._readinto = uart.readinto
         # the slave as last heard
@@ -50,6 +50,7 @@ class SlaveLink:
         self.last_err = 0
         self.error_code = 0  # last ERROR frame's code
         self.config = None  # the slave's CONFIG values once asked
+        self.gains = None  # the slave's GAINS values once asked (the host link relays them)
         self.heard_ms = clock.ticks_ms()  # last valid telemetry
         self.telemetry = 0
         self.frames_lost = 0  # frames from the slave missing by their sequence numbers
@@ -132,6 +133,12 @@ class SlaveLink:
         elif msg_id == M.HEARTBEAT:
             self.mode = body[8]
             self.last_err = body[10]
+        elif msg_id == M.GAINS:
+            self.gains = M.unpack(msg_id, body)
+            if self._req_id == M.GET_GAINS:
+                self._req_id = 0
+                self.req_state = ACKED
+                self.req_result = M.OK
         elif msg_id == M.CONFIG:
             self.config = M.unpack(msg_id, body)
             if self._req_id == M.GET_CONFIG:

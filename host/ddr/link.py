@@ -1,10 +1,13 @@
-# The host end of the wire protocol: a transport-free Peer (frames out, messages in, link statistics) and
-# SerialLink, which runs a Peer over any pyserial URL with a reader thread and acknowledged requests.
+# The host end of the wire protocol: a transport-free Peer (frames out, messages in, link statistics), SerialLink,
+# which runs a Peer over any pyserial URL with a reader thread and acknowledged requests, and RobotLink, the
+# master's authenticated host link (TCP: the robot over Wi-Fi, or `ddr sim serve --robot`).
+import os
+import struct
 import threading
 import time
 from collections import deque
 
-from common import frame
+from common import auth, frame
 from common import messages as M
 from ddr import protocol
 from ddr.errors import DdrError
@@ -12,6 +15,14 @@ from ddr.errors import DdrError
 
 class LinkError(DdrError):
     pass
+
+
+def result_name(result):
+    return protocol.RESULTS[result] if result < len(protocol.RESULTS) else "result %d" % result
+
+
+_HINTS = {M.AUTH: " (not authenticated: is this host's link key the robot's? `ddr provision` writes both)",
+          M.BUSY: " (another client controls the robot, or a request is still with the slave)"}
 
 
 class Message:
@@ -45,10 +56,34 @@ class Peer:
         self.seq_gap = 0
         self.received = 0
         self._last_seq = None
+        self.pad = None  # auth.pads(key): frames are signed when sign=True
+        self.sign = False
+        self.nonce = None  # the connection's, from the robot's HELLO
+        self.counter = 0
+        self._auth_out = bytearray(frame.MAX_WIRE_AUTH)
 
-    def frame(self, msg_id, values, ack=False):
-        """The wire bytes of one message (a fresh sequence number each call)."""
-        return bytes(self.tx.encode(msg_id, values, frame.FLAG_ACK_REQ if ack else 0))
+    def frame(self, msg_id, values, ack=False, sign=None):
+        """The wire bytes of one message (a fresh sequence number each call); signed (FLAG_AUTH, the next counter)
+        when sign, or by default when self.sign."""
+        flags = frame.FLAG_ACK_REQ if ack else 0
+        if not (self.sign if sign is None else sign):
+            return bytes(self.tx.encode(msg_id, values, flags))
+        if self.pad is None or self.nonce is None:
+            raise LinkError("cannot sign %s: %s" % (protocol.name(msg_id), "no link key" if self.pad is None else
+                                                    "no HELLO from the robot yet"))
+        n = M.SIZES[msg_id]
+        out = self._auth_out
+        struct.pack_into(M.FORMATS[msg_id], out, frame.PAYLOAD_AT, *values)
+        self.counter += 1
+        struct.pack_into("<I", out, frame.PAYLOAD_AT + n, self.counter)
+        flags |= frame.FLAG_AUTH
+        seq = self.tx.seq
+        signed = bytes([frame.VERSION << 4 | flags, msg_id, seq, n]) + bytes(out[frame.PAYLOAD_AT:
+                                                                               frame.PAYLOAD_AT + n + 4])
+        out[frame.PAYLOAD_AT + n + 4:frame.PAYLOAD_AT + n + auth.TRAILER] = auth.sign(self.pad, self.nonce, signed)
+        w = frame.encode(msg_id, seq, None, n, M.SCHEMAS[msg_id], out, flags, auth.TRAILER)
+        self.tx.seq = (seq + 1) & 0xFF
+        return bytes(out[:w])
 
     def feed(self, data):
         self.parser.feed(data)
@@ -58,6 +93,9 @@ class Peer:
             self.seq_gap += (seq - self._last_seq - 1) & 0xFF
         self._last_seq = seq
         msg = Message(msg_id, seq, flags, M.unpack(msg_id, body), self.clock())
+        if msg_id == M.HELLO:  # a new connection: its nonce, and counters begin again
+            self.nonce = struct.pack("<II", msg.values[0], msg.values[1])
+            self.counter = 0
         self.received += 1
         self.inbox.append(msg)
         self.latest[msg_id] = msg
@@ -80,6 +118,7 @@ class SerialLink(Peer):
         import serial
 
         super().__init__()
+        self.url = url
         try:
             self.ser = serial.serial_for_url(url, baudrate=baudrate, timeout=0.05, write_timeout=1.0)
         except (serial.SerialException, ValueError) as exc:
@@ -150,31 +189,199 @@ class SerialLink(Peer):
                     return None
                 self._cond.wait(left)
 
-    def request(self, msg_id, values, reply_id=None):
+    def request(self, msg_id, values, reply_id=None, ack=None):
         """A state-changing message with ACK_REQ, retried with a fresh sequence number up to `retries` times;
-        returns the ACK (or, with reply_id, the reply message). Raises LinkError on NAK or silence."""
+        returns the ACK (or, with reply_id, the reply message). Raises LinkError on NAK or silence.
+        ack: ask for an ACK along with a reply (the master answers a refused read with one)."""
         seqs = set()  # an ACK for any attempt answers the request (a late one must not cause another try)
+        ack = reply_id is None if ack is None else ack
+        side = values[0] if msg_id == M.GET_GAINS else None  # a late GAINS for the other side is no answer
+
+        def answer(m):
+            if m.msg_id == M.ACK:
+                return ack and m.values[0] == msg_id and m.values[1] in seqs
+            return reply_id is not None and m.msg_id == reply_id and (side is None or m.values[0] == side)
+
         for _ in range(self.retries + 1):
             with self._cond:
-                data = self.frame(msg_id, values, ack=reply_id is None)
+                data = self.frame(msg_id, values, ack=ack)
                 seqs.add((self.tx.seq - 1) & 0xFF)
                 seen = self.received  # taken before writing, so a reply the reader handles first is not missed
             self._write(data)
-            if reply_id is None:
-                msg = self.wait_for(lambda m: m.msg_id == M.ACK and m.values[0] == msg_id and m.values[1] in seqs,
-                                    self.ack_timeout_s, seen=seen)
-            else:
-                side = values[0] if msg_id == M.GET_GAINS else None  # a late GAINS for the other side is no answer
-                msg = self.wait_for(lambda m: m.msg_id == reply_id and (side is None or m.values[0] == side),
-                                    self.ack_timeout_s, seen=seen)
+            msg = self.wait_for(answer, self.ack_timeout_s, seen=seen)
             if msg is None:
+                if self._error:
+                    break
                 continue
-            if reply_id is None and msg.values[2] != M.OK:
-                raise LinkError("%s refused: %s" % (protocol.name(msg_id), protocol.RESULTS[msg.values[2]]))
+            if msg.msg_id == M.ACK and msg.values[2] != M.OK:
+                raise LinkError("%s refused: %s%s" % (protocol.name(msg_id), result_name(msg.values[2]),
+                                                      _HINTS.get(msg.values[2], "")))
             return msg
+        if self._error:
+            raise LinkError("link to %s lost: %s" % (self.url, self._error))
         raise LinkError("no reply to %s after %d tries (link down?)" % (protocol.name(msg_id), self.retries + 1))
 
     def close(self):
         self._running = False
         self._thread.join(timeout=1.0)
         self.ser.close()
+
+
+KEY_ENV = "DDR_KEY_FILE"  # a key file's path, when --key-file is not given
+DEFAULT_KEY_FILE = os.path.join(os.path.expanduser("~"), ".config", "ddr", "robot.key")
+
+
+def load_key(path=None):
+    """The link key from a file of 64 hex digits (`ddr provision` writes it, owner-only): path, else $DDR_KEY_FILE,
+    else ~/.config/ddr/robot.key. Returns None when no file is given and the default one does not exist."""
+    explicit = path or os.environ.get(KEY_ENV)
+    path = explicit or DEFAULT_KEY_FILE
+    try:
+        with open(path) as f:
+            text = f.read().strip()
+    except FileNotFoundError:
+        if explicit:
+            raise LinkError("no link key at %s (ddr provision writes it)" % path) from None
+        return None
+    except OSError as exc:
+        raise LinkError("cannot read the link key %s: %s" % (path, exc.strerror)) from None
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        key = b""
+    if len(key) != auth.KEY_LEN:
+        raise LinkError("%s is not a link key (64 hex digits expected)" % path)
+    return key
+
+
+def path_crc(points_mm):
+    """PATH_GO's check of an uploaded path: CRC-16 of its x, y (mm, int32 LE) in order."""
+    return frame.crc16(b"".join(struct.pack("<ii", x, y) for x, y in points_mm))
+
+
+# PATH_BEGIN kinds and CURVE kinds (master/host_link.py)
+PATH_KINDS = {"points": 0, "points-pass": 1, "path": 2, "path-round": 3}
+CURVE_KINDS = {"circle": 0, "lemniscate": 1, "zigzag": 2}
+
+
+class RobotLink(SerialLink):
+    """The master's host link over TCP (socket://robot:2323, or what `ddr sim serve --robot` prints). Frames that
+    move the robot are signed with the link key; the first one signed takes control, and from then on a heartbeat
+    thread keeps it (5 Hz, signed) until close(). Without a key the link is read-only: status, telemetry, STOP and
+    ESTOP work, everything else is refused with one clear error."""
+
+    HEARTBEAT_S = 0.2
+
+    def __init__(self, url, key=None, ack_timeout_s=0.3, retries=3, hello_timeout_s=5.0):
+        super().__init__(url, ack_timeout_s=ack_timeout_s, retries=retries)
+        if key is not None:
+            self.pad = auth.pads(key)
+            self.sign = True
+        hello = self.wait_for(lambda m: m.msg_id == M.HELLO, hello_timeout_s, past=True, seen=0)
+        if hello is None:
+            self.close()
+            raise LinkError("no HELLO from %s within %g s: is it the robot's host link (the master, port 2323)?"
+                            % (url, hello_timeout_s))
+        f = hello.fields()
+        self.robot_has_key = bool(f["has_key"])
+        self.max_rate_hz = f["max_rate_hz"]
+        self.controlling = False
+        self._hb_stop = threading.Event()
+        self._hb = threading.Thread(target=self._heartbeats, name="ddr-robot-heartbeat", daemon=True)
+        self._hb.start()
+
+    def _heartbeats(self):
+        while not self._hb_stop.wait(self.HEARTBEAT_S):
+            if self.controlling and not self._error:
+                try:
+                    self.send(M.HEARTBEAT, (0, 0, 0, 0))
+                except LinkError:
+                    return
+
+    def command(self, msg_id, values):
+        """A signed, acknowledged command; the robot is ours from its ACK on."""
+        if self.pad is None:
+            raise LinkError("%s needs the link key: pass --key-file or set %s (ddr provision writes it)"
+                            % (protocol.name(msg_id), KEY_ENV))
+        if not self.robot_has_key:
+            raise LinkError("the robot has no link key, so its link is read-only: provision it over USB "
+                            "(ddr provision)")
+        msg = self.request(msg_id, values)
+        self.controlling = True
+        return msg
+
+    def ask(self, msg_id, values, reply_id):
+        """A read (unsigned): the reply, or one clear error."""
+        return self.request(msg_id, values, reply_id=reply_id, ack=True)
+
+    # commands
+    def arm(self):
+        return self.command(M.SET_MODE, (M.ARMED, 0))
+
+    def disarm(self):
+        return self.command(M.SET_MODE, (M.DISARMED, 0))
+
+    def clear(self):
+        return self.command(M.SET_MODE, (M.DISARMED, 1))
+
+    def stop(self):
+        return self.request(M.STOP, (0,))
+
+    def estop(self):
+        """Sent three times (a lost frame must not lose a stop), then acknowledged."""
+        for _ in range(2):
+            self.send(M.ESTOP, (0,))
+        return self.request(M.ESTOP, (0,))
+
+    def stream(self, rate_hz):
+        return self.request(M.STREAM, (rate_hz,))
+
+    def goto(self, x_m, y_m, heading_rad=None):
+        return self.command(M.GOTO, (_mm(x_m), _mm(y_m), 0 if heading_rad is None else round(heading_rad * 1000),
+                                     0 if heading_rad is None else 1))
+
+    def follow(self, points_m, kind="path"):
+        """A waypoint list (m), sent in chunks of three and checked (count, CRC) before the robot moves."""
+        if kind not in PATH_KINDS:
+            raise LinkError("path kind must be one of " + ", ".join(PATH_KINDS))
+        pts = [(_mm(x), _mm(y)) for x, y in points_m]
+        if not 1 <= len(pts) <= 100:
+            raise LinkError("a path has 1 to 100 points (got %d)" % len(pts))
+        self.command(M.PATH_BEGIN, (len(pts), PATH_KINDS[kind]))
+        for i in range(0, len(pts), 3):
+            chunk = pts[i:i + 3]
+            flat = [c for p in chunk for c in p] + [0] * (6 - 2 * len(chunk))
+            self.command(M.PATH_POINTS, (i, len(chunk), *flat))
+        return self.command(M.PATH_GO, (len(pts), path_crc(pts)))
+
+    def curve(self, kind, size_m, legs=1, corner_deg=90, rounded=True):
+        if kind not in CURVE_KINDS:
+            raise LinkError("curve must be one of " + ", ".join(CURVE_KINDS))
+        size = _mm(size_m)
+        if not 1 <= size <= 65535 or not 0 <= legs <= 255 or not 0 <= corner_deg <= 255:
+            raise LinkError("curve size 1 mm to 65.5 m, legs 0-255, corner 0-255 degrees")
+        return self.command(M.CURVE, (CURVE_KINDS[kind], legs, size, corner_deg, 1 if rounded else 0))
+
+    def get_gains(self, side):
+        return self.ask(M.GET_GAINS, (side,), M.GAINS)
+
+    def set_gains(self, values):
+        return self.command(M.SET_GAINS, values)
+
+    def get_config(self):
+        return self.ask(M.GET_CONFIG, (0,), M.CONFIG)
+
+    def set_config(self, values):
+        return self.command(M.SET_CONFIG, values)
+
+    def close(self):
+        if hasattr(self, "_hb_stop"):
+            self._hb_stop.set()
+        super().close()
+
+
+def _mm(v):
+    mm = round(float(v) * 1000.0)
+    if not -(1 << 31) <= mm < 1 << 31:
+        raise LinkError("coordinate %g m is out of range" % v)
+    return mm
