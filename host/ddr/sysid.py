@@ -30,7 +30,8 @@ class Record:
 def read_csv(path):
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
-            rows = [r for r in csv.reader(f) if any(c.strip() for c in r)]
+            # '#' lines are comments (ddr log's header: the board's settings; its gap and end notes)
+            rows = [r for r in csv.reader(f) if any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
     except OSError as exc:
         raise DdrError("cannot read %s: %s" % (path, exc.strerror)) from None
     except (UnicodeDecodeError, csv.Error):
