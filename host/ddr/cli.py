@@ -344,32 +344,30 @@ def cmd_sim_encoders(args):
 
 
 def cmd_sim_bench_motor(args):
-    from ddr import experiments, models
-    from sim.slave_sim import SlaveSim
+    from ddr import benchmotor, experiments, models
 
-    levels, hold = experiments.PROFILES[args.experiment]()
-    if args.noise > 50.0:
-        raise DdrError("--noise %g rad/s per tick is beyond any motor; give 0 to about 1" % args.noise)
+    profile = experiments.from_args(args)
     motors = models.load_model(args.model) if args.model else None
-    try:
-        sim = SlaveSim(motors=motors, seed=args.seed, noise_rad_s=args.noise)
-    except ValueError as exc:
-        raise DdrError("bad motor model: %s" % exc) from None
-    sides = {"l": (1, 0), "r": (0, 1), "both": (1, 1)}[args.side]
+    return benchmotor.run_sim(profile, args.side, args.out, motors, args.seed, args.noise, args.model)
 
-    end = experiments.duration(levels, hold)
 
-    def duties(t):
-        u = experiments.duty_at(levels, hold, t)
-        return (u * sides[0], u * sides[1])
+def cmd_bench_motor(args):
+    from ddr import benchmotor, experiments
 
-    trace = sim.run(end, duties=duties)
-    try:
-        trace.write_csv(args.out)
-    except OSError as exc:
-        raise DdrError("cannot write %s: %s" % (args.out, exc.strerror)) from None
-    print("wrote %s: %s experiment, %d rows, %.1f s, side %s" % (args.out, args.experiment, trace.n, end, args.side))
-    return 0
+    return benchmotor.run_port(args.port, experiments.from_args(args), args.side, args.out, args.ttl_ms,
+                               args.refresh, args.timeout)
+
+
+def cmd_log(args):
+    from ddr import logger
+
+    return logger.run(args.port, args.out, args.duration, args.frames, args.timeout)
+
+
+def cmd_gains(args):
+    from ddr import gains
+
+    return gains.main(args.action, args.port, args.file)
 
 
 def cmd_sysid(args):
@@ -596,6 +594,23 @@ def cmd_monitor(args):
                        baudrate=args.baud)
 
 
+def _bench_profile_args(p):
+    """The bench profiles' flags (ddr.experiments), shared by ddr bench-motor and ddr sim bench-motor."""
+    p.add_argument("experiment", choices=("step", "staircase", "prbs"), help="step: 0, +u, 0, -u, 0 per amplitude; "
+                   "staircase: 0 to +max to -max and back; prbs: pseudo-random +-amplitude")
+    p.add_argument("--out", "--csv", dest="out", required=True, metavar="FILE.csv", help="the CSV to write; - for stdout")
+    p.add_argument("--side", choices=("l", "r", "both"), default="both", help="which motors are driven (default both)")
+    p.add_argument("--duties", metavar="U1,U2,...", help="step: amplitudes, duty (default 450,800)")
+    p.add_argument("--hold", type=POSITIVE, metavar="S", help="step / staircase: seconds per level (default 1.5 / 0.6)")
+    p.add_argument("--max-duty", type=_number(int, 1), metavar="DUTY", help="staircase: top duty (default 1020)")
+    p.add_argument("--stair-step", type=_number(int, 1), metavar="DUTY", help="staircase: duty per stair (default 30)")
+    p.add_argument("--amplitude", type=_number(int, 1), metavar="DUTY", help="prbs: duty of each bit, + or - "
+                   "(default 600)")
+    p.add_argument("--bit", type=POSITIVE, metavar="S", help="prbs: seconds per bit (default 0.1)")
+    p.add_argument("--duration", type=POSITIVE, metavar="S", help="prbs: seconds of sequence, between 1 s rests "
+                   "(default 20)")
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="ddr", description="Host tools for the two-ESP8266 differential-drive robot.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -681,13 +696,14 @@ def build_parser():
     enc.add_argument("--json", action="store_true")
     enc.set_defaults(func=cmd_sim_encoders)
 
-    bm = sim.add_parser("bench-motor", help="an open-loop bench experiment on the simulated motors, to CSV")
-    bm.add_argument("experiment", choices=("step", "staircase"))
-    bm.add_argument("--out", required=True, metavar="CSV")
-    bm.add_argument("--side", choices=("l", "r", "both"), default="both", help="which motors are driven")
+    bm = sim.add_parser("bench-motor", help="an open-loop bench experiment on the simulated motors, to CSV",
+                        description="The profiles of ddr bench-motor (the same definitions) on the simulated motors, "
+                        "one row per control tick, in the telemetry CSV a real run writes plus the true wheel speeds.",
+                        epilog="Example: ddr sim bench-motor staircase --side l --out stair_l.csv")
+    _bench_profile_args(bm)
     bm.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (default: the placeholders)")
     bm.add_argument("--noise", type=_number(float, 0.0), default=0.02, help="process noise, rad/s per tick (default 0.02)")
-    bm.add_argument("--seed", type=SEED, default=0)
+    bm.add_argument("--seed", type=SEED, default=0, help="simulation seed (default 0)")
     bm.set_defaults(func=cmd_sim_bench_motor)
 
     flt = sim.add_parser("faults", help="fault campaign on the simulated slave's command link")
@@ -787,6 +803,51 @@ def build_parser():
     mo.add_argument("--count", type=COUNT, help="stop after N frames (default: run until Ctrl-C)")
     mo.add_argument("--duration", type=POSITIVE, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     mo.set_defaults(func=cmd_monitor)
+
+    lg = sub.add_parser("log", help="the slave's telemetry to CSV (sysid reads it as is)",
+                        description="Reads the board's configuration and gains (GET_CONFIG, GET_GAINS: the slave answers "
+                        "them only while DISARMED), then writes every TELEMETRY frame as a row: t_s (the slave's clock), "
+                        "setpoint_l/r and omega_l/r (rad/s), duty_l/r, count_l/r, mode, flags, seq_gap (frames lost "
+                        "before the row), under '#' comment lines. Rows are flushed as they come: Ctrl-C, a full disk "
+                        "or a lost link keep them all (the last two exit 2).",
+                        epilog="Example: ddr log --port /dev/ttyUSB0 --out run.csv --duration 30")
+    lg.add_argument("--port", required=True, metavar="URL", help="any pyserial URL: /dev/ttyUSB0, socket://robot:2323, "
+                    "or the pty ddr sim serve prints")
+    lg.add_argument("--out", "--csv", dest="out", required=True, metavar="FILE.csv", help="the CSV to write; - for stdout")
+    lg.add_argument("--duration", type=POSITIVE, metavar="S", help="stop after S seconds of telemetry, the slave's "
+                    "clock (default: until Ctrl-C)")
+    lg.add_argument("--frames", type=COUNT, metavar="N", help="stop after N rows (default: no limit)")
+    lg.add_argument("--timeout", type=POSITIVE, default=1.0, metavar="S", help="no telemetry for S seconds means the "
+                    "link is lost (default 1; the slave sends it at 50 Hz)")
+    lg.set_defaults(func=cmd_log)
+
+    bmr = sub.add_parser("bench-motor", help="an open-loop duty profile on the real motors (BENCH mode), to CSV",
+                         description="Puts the slave in BENCH mode and runs the profile with SET_DUTY (renewed well "
+                         "inside its ttl), logging telemetry as ddr log does. The motors are stopped (SET_DUTY 0, then "
+                         "DISARMED) at the end, on Ctrl-C and on any error. Every argument is checked before the port "
+                         "is opened. Put the robot on a stand: the wheels turn.",
+                         epilog="Example: ddr bench-motor staircase --port /dev/ttyUSB0 --side l --out stair_l.csv")
+    bmr.add_argument("--port", required=True, metavar="URL", help="any pyserial URL (the slave's USB serial port)")
+    _bench_profile_args(bmr)
+    bmr.add_argument("--ttl-ms", type=_number(int, 1), default=300, metavar="MS", help="each SET_DUTY's life, ms: the "
+                     "slave lets go of a command older than this (default 300, the most it takes)")
+    bmr.add_argument("--refresh", type=POSITIVE, default=0.1, metavar="S", help="SET_DUTY renewed every S seconds "
+                     "(default 0.1; at most half the ttl)")
+    bmr.add_argument("--timeout", type=POSITIVE, default=1.0, metavar="S", help="no telemetry for S seconds means the "
+                     "link is lost (default 1)")
+    bmr.set_defaults(func=cmd_bench_motor)
+
+    gn = sub.add_parser("gains", help="push a gains file to the slave (read back bit-exact), or pull its gains",
+                        description="push: checks FILE (the JSON ddr tune writes) by the firmware's own rules, sends "
+                        "SET_GAINS per side, reads the gains back (GET_GAINS) and shows before -> after; the slave must "
+                        "be DISARMED. pull: writes the board's gains in the same format (atomically), or to stdout.",
+                        epilog="Example: ddr gains push --port /dev/ttyUSB0 gains.json; ddr gains pull --port "
+                        "/dev/ttyUSB0 board.json")
+    gn.add_argument("action", choices=("push", "pull"), help="push FILE to the board, or pull the board's into FILE")
+    gn.add_argument("file", nargs="?", metavar="FILE", help="push: the gains JSON (required); pull: where to write it "
+                    "(default -: stdout)")
+    gn.add_argument("--port", required=True, metavar="URL", help="any pyserial URL (the slave's serial port)")
+    gn.set_defaults(func=cmd_gains)
 
     bench = sub.add_parser("bench", help="performance figures (simulator speed, handler cost, CPU and RAM budgets)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
