@@ -8,6 +8,7 @@ import threading
 import time
 
 from common import messages as M
+from ddr import ports
 from ddr.errors import DdrError
 from ddr.link import LinkError
 
@@ -94,9 +95,7 @@ class Session:
         return getattr(self.link, "_error", None) if self.link is not None else None
 
     def _report_lost(self, why):
-        if "returned no data" in why or "socket disconnected" in why:
-            why = "device disconnected"  # pyserial's words for an unplugged adapter or a closed connection
-        self.say("link lost: %s: %s (reconnect when it is back)" % (self.url, why))
+        self.say("link lost: %s: %s (reconnect when it is back)" % (self.url, ports.plain_reason(why)))
         self.disconnect()
 
     def require_link(self):
@@ -311,10 +310,10 @@ def open_serial(ack_timeout_s=None, retries=None, baudrate=115200):
     return lambda url: SerialLink(url, **kw)
 
 
-def run(tables, url, stdin=None, out=None, keepalive_hz=5.0, open_link=None):
+def run(tables, url, stdin=None, out=None, keepalive_hz=5.0, open_link=None, sleep=time.sleep):
     """ddr console: connect, then a prompt on a terminal or the commands in stdin; the exit code."""
     stdin = stdin or sys.stdin
-    s = Session(tables, open_link or open_serial(), url, out=out, keepalive_hz=keepalive_hz)
+    s = Session(tables, open_link or open_serial(), url, out=out, sleep=sleep, keepalive_hz=keepalive_hz)
     s.connect()  # LinkError (a DdrError): one line, exit 2
     try:
         if stdin.isatty() and (out or sys.stdout).isatty():

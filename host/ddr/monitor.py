@@ -4,7 +4,7 @@ import os
 import sys
 import time
 
-from ddr import wire_text
+from ddr import ports, wire_text
 from ddr.errors import DdrError
 from ddr.link import Peer
 
@@ -52,7 +52,7 @@ def run(url, count=None, duration=None, baudrate=115200, out=None, err=None, ser
             try:
                 data = ser.read(READ_CHUNK)
             except (serial.SerialException, OSError) as exc:
-                lost = "device disconnected" if "returned no data" in str(exc) else str(exc)
+                lost = ports.plain_reason(str(exc))
                 break
             if not data:
                 continue

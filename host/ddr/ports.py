@@ -1,5 +1,5 @@
-# Which serial port a board command talks to when no --port is given: the one USB serial port present, or a
-# one-line error naming what was found.
+# Which serial port a board command talks to when no --port is given (the one USB serial port present, or a
+# one-line error naming what was found), and what to tell a user when a port goes away.
 from ddr.errors import DdrError
 
 EXAMPLES = "/dev/ttyUSB0, COM3, socket://robot:2323"
@@ -20,3 +20,12 @@ def default_port(found=None):
     if not found:
         raise DdrError("no USB serial port found: plug the board in, or give --port URL (e.g. %s)" % EXAMPLES)
     raise DdrError("several USB serial ports found (%s): choose one with --port" % ", ".join(found))
+
+
+# what pyserial and the OS say when an adapter is pulled out or a connection closes
+_GONE = ("returned no data", "socket disconnected", "Input/output error", "Broken pipe", "Connection reset")
+
+
+def plain_reason(text):
+    """'device disconnected' for the ways pyserial reports an unplugged adapter or a closed socket; else text."""
+    return "device disconnected" if any(w in text for w in _GONE) else text
