@@ -75,7 +75,7 @@ class SlaveNode:
         # the board's UART counts no overruns (0xFFFF on the wire: not measured); asked once, as a failed attribute
         # lookup allocates its exception
         self._counts_overruns = hasattr(uart, "overruns")
-        self.parser = frame.Parser(self._on_frame, M.SCHEMAS, M.SIZES)
+        self.parser = frame.Parser(self._on_frame, M.SCHEMAS, M.UART_SIZES)
         self.tx = M.Encoder()  # replies, telemetry and heartbeats share one sequence space
         now = clock.ticks_ms()
         self._t0 = now
