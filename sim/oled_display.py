@@ -87,6 +87,25 @@ class SimI2c:
         self._page = self._page + 1 if self._page < self._pages[1] else self._pages[0]
 
 
+class QuietI2c:
+    """An I2C bus whose display acknowledges everything and keeps nothing: allocation-free (heap_lock tests, and the
+    CPU benchmark's page transfer, whose wire time is costed apart: ddr.cpucal.OLED_PAGE_I2C_US)."""
+
+    def __init__(self):
+        self.writes = 0
+        self.bytes = 0
+
+    def writeto(self, addr, buf, stop=True):
+        self.writes += 1
+        self.bytes += len(buf)
+        return len(buf)
+
+    def writevto(self, addr, vector, stop=True):
+        self.writes += 1
+        for b in vector:
+            self.bytes += len(b)
+
+
 class SimDisplay(framebuf.FrameBuffer):
     """ssd1306.SSD1306_I2C(width, height, i2c) as the page uses it: a MONO_VLSB FrameBuffer over `buffer`, with
     `addr`; its constructor talks to the display as the driver's does (so a missing one raises OSError) and leaves

@@ -1,0 +1,157 @@
+# The master's OLED status page (master/oled.py): the characters of known states, fields clipped rather than
+# overflowing, one unit of work per step, only changed pages sent, the refresh period, the pixels as framebuf's
+# text() draws them, what reaches the display, and no display at all.
+from oled_rig import D, G, Host, Node, known, page_text, refreshed
+from master import oled
+from sim.hal import SimClock
+
+
+def test_a_running_state_reads_as_expected():
+    assert page_text(refreshed(known("running"))) == [
+        b"RUNNING ZIGZAG  ",
+        b"F NONE          ",
+        b"X 123.5 Y -50.0 ",  # cm
+        b"H  41.1 G    2/5",  # 7 rad = 401.07 degrees, wrapped; legs done / legs
+        b"WL  12.3    12.3",  # rad/s commanded, measured (12.25 rounds away from zero)
+        b"WR  -8.0    -8.0",
+        b"S   20MS L    17",  # the slave heard 20 ms ago, 17 frames lost
+        b"H2C A 4321 R   5",  # 2 clients, one in control, frames accepted, refused
+    ]
+
+
+def test_values_beyond_their_fields_are_clipped_and_nan_shows_as_question_marks():
+    assert page_text(refreshed(known("extremes"))) == [
+        b"?       GOAL    ",  # a mode the page has no name for; a goal kind it does not know
+        b"F ?             ",
+        b"X-12.3M Y  999M ",  # metres with an M from 10 m on, clipped at 999 m
+        b"H   ??? G999/999",
+        b"WL 999.9     ???",  # 1e9 clipped; NaN
+        b"WR-999.9     0.0",  # -inf clipped; -0.04 rounds to 0.0, with no minus sign
+        b"S 9999MS L999999",
+        b"H9  A99999 R9999",
+    ]
+
+
+def test_a_fault_and_no_links():
+    assert page_text(refreshed(known("fault"))) == [
+        b"FAULT           ",
+        b"F SLAVE FAILSAFE",
+        b"X -999M Y   0.0 ",
+        b"H 180.0         ",  # -3.14159 rad: -179.99980 degrees, rounded to -180.0, wrapped to (-180, 180]
+        b"WL   0.0     0.0",
+        b"WR   0.0     0.0",
+        b"S NONE          ",  # never heard
+        b"H OFF           ",  # no `host` attribute at all
+    ]
+
+
+def test_every_mode_and_fault_has_its_name():
+    n = Node()
+    names = []
+    for mode in range(6):
+        n.mode = mode
+        n.fault = mode + 3
+        t = page_text(refreshed(n))
+        names.append((t[0].rstrip(), t[1].rstrip()))
+    assert names == [(b"BOOT", b"F SLAVE ESTOP"), (b"IDLE", b"F SLAVE RESET"), (b"ARMED", b"F REFUSED"),
+                     (b"RUNNING", b"F NO ACK"), (b"FAULT", b"F CRASH"), (b"ESTOP", b"F STUCK")]
+    assert len(oled.MODES) == 6 and len(oled.FAULTS) == 9
+
+
+def test_small_and_negative_numbers():
+    n = Node()
+    n.odometry.x = -0.00049  # rounds to -0.0 cm: shown as 0.0
+    n.odometry.y = -9.99949  # the last cm figure before metres
+    n.odometry.theta = -0.5
+    n._wheels[0] = -0.05  # rounds away from zero
+    n._wheels[1] = 1e-30
+    t = page_text(refreshed(n))
+    assert t[2] == b"X   0.0 Y-999.9 " and t[3] == b"H -28.6         " and t[4] == b"WL  -0.1     0.0"
+    assert t[5] == b"WR   0.0     0.0"
+    n.odometry.y = -99.96  # 100.0 m would need 7 columns: whole metres
+    n.odometry.x = 10.0
+    p = refreshed(n)
+    assert page_text(p)[2] == b"X 10.0M Y -100M "
+
+
+def test_one_unit_per_step_and_only_the_changed_pages_are_sent():
+    n = known("running")
+    sent = []
+    page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), sent.append)
+    units = [page.step(n) for _ in range(18)]
+    # the first refresh sends every page (the display's RAM is not known): a line, then its page, 8 times
+    assert units == [oled.LINE, oled.PAGE] * 8 + [oled.NOTHING] * 2 and sent == list(range(8))
+    n.clock.advance_to(n.clock.now_us + 500000)
+    n.link.heard_ms = n.clock.ticks_ms() - 20  # (the slave's age as it was)
+    units = [page.step(n) for _ in range(10)]
+    assert units == [oled.LINE] * 8 + [oled.NOTHING] * 2 and sent == list(range(8))  # nothing changed
+    n.clock.advance_to(n.clock.now_us + 500000)
+    n.link.heard_ms = n.clock.ticks_ms() - 20
+    n.link.speed[1] = -1.0  # row 5
+    n.goal.i = 3  # row 3
+    units = [page.step(n) for _ in range(11)]
+    assert units == [oled.LINE] * 4 + [oled.PAGE] + [oled.LINE] * 2 + [oled.PAGE] + [oled.LINE] * 2 + [oled.NOTHING]
+    assert sent[8:] == [3, 5] and page.refreshes == 3
+
+
+def test_the_refresh_starts_every_period_and_a_late_one_starts_again_from_now():
+    n = Node(SimClock(0))
+    page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), lambda p: None, period_ms=500)
+
+    def refresh_at(ms):
+        n.clock.advance_to(ms * 1000)
+        first = page.step(n)
+        while page._row >= 0:
+            page.step(n)
+        return first
+
+    assert refresh_at(0) == oled.LINE  # at once
+    assert refresh_at(499) == oled.NOTHING
+    assert refresh_at(500) == oled.LINE
+    assert refresh_at(999) == oled.NOTHING and refresh_at(1000) == oled.LINE
+    assert refresh_at(1700) == oled.LINE  # late, by less than a period: the next one keeps the phase
+    assert refresh_at(1999) == oled.NOTHING and refresh_at(2000) == oled.LINE
+    assert refresh_at(3200) == oled.LINE  # late by more than a period: the next one 500 ms from now
+    assert refresh_at(3500) == oled.NOTHING and refresh_at(3699) == oled.NOTHING and refresh_at(3700) == oled.LINE
+    assert page.refreshes == 7
+
+
+def test_the_pixels_are_those_text_draws_and_the_display_gets_them():
+    import framebuf
+
+    for state in ("running", "extremes", "fault"):
+        bus = D.SimI2c()
+        page = refreshed(known(state), bus)
+        ref = bytearray(1024)
+        f = framebuf.FrameBuffer(ref, 128, 64, framebuf.MONO_VLSB)
+        for row, line in enumerate(page_text(page)):
+            f.text(line, 0, 8 * row, 1)
+        assert bytes(page.fb.buffer) == bytes(ref), state
+        assert bytes(bus.ram) == bytes(ref), state  # the panel: every page arrived where it belongs
+
+
+def test_a_page_is_two_writes_of_7_and_129_bytes():
+    bus = D.SimI2c()
+    page = oled.build(D.SimDisplay, bus)
+    w, b = bus.writes, bus.bytes
+    page.show_page(5)
+    assert (bus.writes - w, bus.bytes - b) == (2, 7 + 129)
+
+
+def test_no_display_no_page():
+    assert oled.build(D.SimDisplay, D.SimI2c(present=False)) is None
+    assert oled.build(D.SimDisplay, D.SimI2c(addr=0x3D)) is None  # a display at the other address does not answer
+
+
+def test_a_changed_goal_is_named_again():
+    n = Node()
+    n.mode = 3
+    n.goal = G.Goal("point", [0])
+    page = refreshed(n)
+    assert page_text(page)[0] == b"RUNNING POINT   "
+    n.goal = G.Goal("lemniscate", [0, 1])
+    n.clock.advance_to(n.clock.now_us + 500000)
+    page.step(n)
+    assert page_text(page)[0] == b"RUNNING LEMNISC "
+    n.host = Host()
+    assert Host().clients == 0
