@@ -7,6 +7,7 @@
 import gc
 import io
 import json
+import struct
 import time
 
 import micropython
@@ -546,6 +547,7 @@ def master_paths(out, detail):
             streams = None
             m.place(0.0, 0.0, 0.0, 0)
             out["master_tick_idle"] = m.tick_cost("the ARMED tick")
+            host_paths(out, node)
 
             def passes(n, _):
                 for _ in range(n):
@@ -567,6 +569,126 @@ def master_paths(out, detail):
             node.stop()
         out["master_tick_" + controller] = max(per)  # the dearer drive (a path's): what a tick must fit
         m = node = None
+
+
+class _Sock:
+    """A connected client as lwIP gives it to the board, non-blocking: readinto() has `data` once, then nothing."""
+
+    def __init__(self):
+        self.data = None
+        self.wrote = 0
+
+    def setblocking(self, flag):
+        pass
+
+    def readinto(self, buf):
+        d = self.data
+        if d is None:
+            return None
+        self.data = None
+        n = len(d)
+        for i in range(n):
+            buf[i] = d[i]
+        return n
+
+    def write(self, data):
+        self.wrote += 1
+        return len(data)
+
+    def close(self):
+        pass
+
+
+class _Listener:
+    def __init__(self):
+        self.waiting = [(_Sock(), None)]
+
+    def accept(self):
+        if not self.waiting:
+            raise OSError(11)
+        return self.waiting.pop()
+
+
+def signed(pad, nonce, msg_id, values, seq, counter):
+    """The wire bytes of an authenticated frame, as ddr.link's Peer signs them."""
+    from common import auth
+
+    n = M.SIZES[msg_id]
+    out = bytearray(frame.MAX_WIRE_AUTH)
+    struct.pack_into(M.FORMATS[msg_id], out, frame.PAYLOAD_AT, *values)
+    struct.pack_into("<I", out, frame.PAYLOAD_AT + n, counter)
+    flags = frame.FLAG_AUTH
+    head = bytes((frame.VERSION << 4 | flags, msg_id, seq, n))
+    mac = auth.sign(pad, nonce, head + bytes(out[frame.PAYLOAD_AT:frame.PAYLOAD_AT + n + 4]))
+    for i in range(auth.MAC_LEN):
+        out[frame.PAYLOAD_AT + n + 4 + i] = mac[i]
+    w = frame.encode(msg_id, seq, None, n, M.SCHEMAS[msg_id], out, flags, auth.TRAILER)
+    return bytes(out[:w])
+
+
+def host_paths(out, node):
+    """The host link's paths (master_host_*) on an ARMED node: a socket read that finds nothing, an HMAC check, a
+    frame handled (its bytes and its dispatch, no HMAC), a frame sent (POSE), and a goal planned (GOTO 1 m)."""
+    from common import auth
+    from master.host_link import HostLink
+
+    pad = auth.pads(bytes(range(32)))
+    host = HostLink(node, _Listener(), pad, lambda n: bytes(n), 500)
+    node.host = None  # timed by hand, not through the node's passes
+    host._accept()
+    c = host.clients[0]
+    sock = c.sock
+
+    def reads(n, _):
+        for _ in range(n):
+            host._read_ms = time.ticks_add(time.ticks_ms(), -1000)
+            host._accept_ms = time.ticks_ms()
+            host.poll()
+
+    out["master_host_read"] = best(reads, 2000)
+    hb = signed(pad, bytes(8), M.HEARTBEAT, (0, 0, 0, 0), 1, 1)
+    parsed = []
+    p = frame.Parser(lambda i, s, f, b, n: parsed.append(bytes(b)), M.SCHEMAS, M.SIZES, True)
+    p.feed(hb)
+    body = bytearray(parsed[0])
+    size = M.SIZES[M.HEARTBEAT]
+
+    def checks(n, _):
+        v = c.ver
+        for _ in range(n):
+            v.last = 0
+            v.check(body, size)
+
+    out["master_host_auth"] = best(checks, 500)
+    buf = bytearray(frame.MAX_WIRE)
+    w = frame.encode(M.STREAM, 7, bytes((0,)), 1, M.SCHEMAS[M.STREAM], buf, 0)
+    stream = bytes(buf[:w])
+    feed = c.parser.feed
+
+    def handled(n, _):
+        for _ in range(n):
+            c.last_seq = -1
+            feed(stream)
+
+    out["master_host_rx"] = best(handled, 1000)
+    send = host._send_pose
+
+    def sends(n, _):
+        for _ in range(n):
+            send(c)
+
+    out["master_host_tx"] = best(sends, 1000)
+    goto = host._goto
+
+    def plans(n, _):
+        for _ in range(n):
+            if goto((1000, 0, 0, 0)) != M.OK:
+                raise RuntimeError("master calibration: GOTO refused")
+            node.stop()
+
+    out["master_host_plan"] = best(plans, 50)
+    if sock.wrote < 1000:
+        raise RuntimeError("master calibration: the host link sent nothing")
 
 
 def best_pair(f, g, n):
