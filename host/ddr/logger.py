@@ -250,9 +250,9 @@ def run(port, out, duration_s=None, frames=None, silence_s=SILENCE_S, link=None)
         comments = settings_comments(link, port)  # only reads: the board is not changed
         source = attach(link)
         stream, name = open_output(out)
-        limit = "%g s of telemetry" % duration_s if duration_s != float("inf") else "until Ctrl-C"
-        writer = TelemetryCsv(stream, name, comments + ["limit: %s%s" % (
-            limit, ", %d rows" % frames if frames is not None else "")])
+        limits = (["%g s of telemetry" % duration_s] if duration_s not in (None, float("inf")) else []) + (
+            ["%d rows" % frames] if frames is not None else [])
+        writer = TelemetryCsv(stream, name, comments + ["limit: %s" % (", ".join(limits) or "until Ctrl-C")])
         rec = Recorder(writer, duration_s, frames)
         record(link, source, rec, silence_s)
         finish(writer, stream, summary(rec))
