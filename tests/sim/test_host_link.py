@@ -1,0 +1,290 @@
+# The master's host link in the whole simulated robot, over in-memory connections (sim/net.py): authentication
+# (bad MAC, stale counter, wrong nonce, replay, reorder: refused, counted, harmless; STOP and ESTOP unauthenticated:
+# accepted), one controller, relayed gains, path upload, telemetry, and the robot stopping when its controller goes.
+import pytest
+
+from common import auth
+from common import messages as M
+from ddr.link import Peer, path_crc
+from master import node as mnode
+from sim.net import MemListener
+from sim.robot_sim import RobotSim
+
+KEY = bytes(range(32))
+
+
+class Client:
+    """A host on one connection: ddr.link's Peer for the frames, the in-memory socket for the bytes."""
+
+    def __init__(self, robot, listener, key=KEY):
+        self.robot = robot
+        self.sock = listener.connect()
+        self.peer = Peer()
+        if key is not None:
+            self.peer.pad = auth.pads(key)
+        robot.run(0.3)  # accepted, HELLO sent
+        self.pump()
+        assert self.peer.nonce is not None, "no HELLO"
+
+    def pump(self):
+        self.peer.feed(self.sock.recv())
+
+    def send(self, msg_id, values, sign=True, ack=True, run_s=0.1):
+        self.sock.send(self.peer.frame(msg_id, values, ack=ack, sign=sign))
+        self.robot.run(run_s)
+        self.pump()
+
+    def ack(self, msg_id, values, sign=True, run_s=0.1):
+        """The result of one acknowledged command (None: no ACK came)."""
+        seen = self.peer.received
+        self.send(msg_id, values, sign=sign, run_s=run_s)
+        acks = [m for m in list(self.peer.inbox)[seen - self.peer.received:] if m.msg_id == M.ACK and
+                m.values[0] == msg_id] if self.peer.received > seen else []
+        return acks[-1].values[2] if acks else None
+
+    def heartbeats(self, seconds, period=0.2):
+        for _ in range(round(seconds / period)):
+            self.send(M.HEARTBEAT, (0, 0, 0, 0), ack=False, run_s=period)
+
+    def of(self, msg_id):
+        return [m for m in self.peer.inbox if m.msg_id == msg_id]
+
+
+@pytest.fixture
+def robot():
+    listener = MemListener()
+    r = RobotSim(listener=listener, key=KEY)
+    r.run(0.6)
+    assert r.node.mode == mnode.IDLE
+    return r, listener
+
+
+def host(r):
+    return r.master.host
+
+
+def test_hello_gives_a_fresh_nonce_per_connection_and_says_there_is_a_key(robot):
+    r, lst = robot
+    a, b = Client(r, lst), Client(r, lst)
+    ha, hb = a.of(M.HELLO)[0].fields(), b.of(M.HELLO)[0].fields()
+    assert ha["has_key"] == 1 and ha["max_rate_hz"] == 20
+    assert a.peer.nonce != b.peer.nonce
+
+
+def test_unauthenticated_frames_may_only_stop_or_read(robot):
+    r, lst = robot
+    c = Client(r, lst)
+    assert c.ack(M.SET_MODE, (M.ARMED, 0), sign=False) == M.AUTH
+    assert c.ack(M.GOTO, (500, 0, 0, 0), sign=False) == M.AUTH
+    assert c.ack(M.SET_GAINS, (2, 1, 1, 1), sign=False) == M.AUTH
+    assert r.node.mode == mnode.IDLE and host(r).no_auth == 3
+    assert c.ack(M.STREAM, (5,), sign=False) == M.OK  # reading is open to all
+    assert c.ack(M.STOP, (0,), sign=False) == M.OK
+    assert c.ack(M.ESTOP, (0,), sign=False) == M.OK
+    r.run(0.2)
+    assert r.node.mode == mnode.ESTOP and r.slave.node.mode == M.ESTOPPED
+
+
+def forged(c, msg_id, values, **change):
+    """A signed frame with one thing wrong: key, nonce or counter."""
+    p = c.peer
+    pad, nonce, counter = p.pad, p.nonce, p.counter
+    try:
+        if "key" in change:
+            p.pad = auth.pads(change["key"])
+        if "nonce" in change:
+            p.nonce = change["nonce"]
+        if "counter" in change:
+            p.counter = change["counter"] - 1
+        return p.frame(msg_id, values, ack=True, sign=True)
+    finally:
+        p.pad, p.nonce = pad, nonce
+        p.counter = counter if "counter" in change else p.counter
+
+
+@pytest.mark.parametrize("case", ["bad_mac", "wrong_nonce", "stale", "replay", "reorder"])
+def test_each_forgery_is_refused_counted_and_leaves_the_next_good_frame_working(robot, case):
+    r, lst = robot
+    c = Client(r, lst)
+    h = host(r)
+    if case == "bad_mac":
+        bad = forged(c, M.SET_MODE, (M.ARMED, 0), key=bytes(32))
+    elif case == "wrong_nonce":
+        other = Client(r, lst)
+        bad = forged(c, M.SET_MODE, (M.ARMED, 0), nonce=other.peer.nonce)
+    elif case == "stale":
+        assert c.ack(M.HEARTBEAT, (0, 0, 0, 0)) == M.OK  # counter 1 accepted
+        bad = forged(c, M.SET_MODE, (M.ARMED, 0), counter=1)
+    elif case == "replay":  # an earlier frame's bytes again, after another frame went by
+        assert c.ack(M.STREAM, (0,)) == M.OK
+        first = c.peer.frame(M.SET_MODE, (M.DISARMED, 0), ack=True, sign=True)
+        c.sock.send(first)
+        r.run(0.1)
+        assert c.ack(M.HEARTBEAT, (0, 0, 0, 0)) == M.OK
+        bad = first
+    else:  # reorder: a frame signed before another, delivered after it
+        early = c.peer.frame(M.SET_MODE, (M.ARMED, 0), ack=True, sign=True)
+        assert c.ack(M.HEARTBEAT, (0, 0, 0, 0)) == M.OK
+        bad = early
+    before = (h.bad_mac, h.stale)
+    seen = c.peer.received
+    c.sock.send(bad)
+    r.run(0.1)
+    c.pump()
+    acks = [m.values for m in list(c.peer.inbox)[seen - c.peer.received:] if m.msg_id == M.ACK]
+    assert acks and acks[-1][2] == M.AUTH
+    want = (before[0] + 1, before[1]) if case in ("bad_mac", "wrong_nonce") else (before[0], before[1] + 1)
+    assert (h.bad_mac, h.stale) == want
+    assert r.node.mode == mnode.IDLE  # nothing armed
+    assert c.ack(M.SET_MODE, (M.ARMED, 0)) == M.OK  # and the next good frame works
+    r.run(0.2)
+    assert r.node.mode == mnode.ARMED
+
+
+def test_a_board_without_a_key_is_read_only_and_says_so():
+    lst = MemListener()
+    r = RobotSim(listener=lst, key=None)
+    r.run(0.6)
+    c = Client(r, lst)
+    assert c.of(M.HELLO)[0].fields()["has_key"] == 0
+    assert c.ack(M.SET_MODE, (M.ARMED, 0)) == M.AUTH
+    assert r.master.host.no_auth == 1 and r.node.mode == mnode.IDLE
+    assert c.ack(M.ESTOP, (0,), sign=False) == M.OK
+
+
+def test_one_controller_at_a_time_and_anyone_may_stop_it(robot):
+    r, lst = robot
+    a, b = Client(r, lst), Client(r, lst)
+    assert a.ack(M.SET_MODE, (M.ARMED, 0)) == M.OK
+    r.run(0.2)
+    assert b.ack(M.GOTO, (500, 0, 0, 0)) == M.BUSY  # b holds the key too, but a has control
+    assert a.ack(M.GOTO, (500, 0, 0, 0)) == M.OK
+    a.heartbeats(0.4)
+    assert r.node.mode == mnode.RUNNING
+    assert b.ack(M.STOP, (0,), sign=False) == M.OK
+    assert r.node.mode == mnode.ARMED and r.node.goal is None
+    third = lst.connect()
+    r.run(0.3)
+    assert third.closed  # MAX_CLIENTS: a third connection is closed at once
+
+
+def upload(c, pts, kind=2, crc=None):
+    assert c.ack(M.PATH_BEGIN, (len(pts), kind)) == M.OK
+    for i in range(0, len(pts), 3):
+        chunk = pts[i:i + 3]
+        flat = [v for p in chunk for v in p] + [0] * (6 - 2 * len(chunk))
+        assert c.ack(M.PATH_POINTS, (i, len(chunk), *flat)) == M.OK
+    return c.ack(M.PATH_GO, (len(pts), path_crc(pts) if crc is None else crc))
+
+
+def test_a_path_is_checked_before_it_moves_and_then_driven_to_its_end(robot):
+    r, lst = robot
+    c = Client(r, lst)
+    pts = [(0, 0), (400, 0), (400, 300), (700, 300)]
+    assert upload(c, pts) == M.BAD_STATE  # not armed yet
+    assert c.ack(M.SET_MODE, (M.ARMED, 0)) == M.OK
+    r.run(0.2)
+    assert upload(c, pts, crc=path_crc(pts) ^ 1) == M.BAD_ARG  # not what was sent: refused, nothing moves
+    assert c.ack(M.PATH_BEGIN, (4, 2)) == M.OK
+    assert c.ack(M.PATH_POINTS, (3, 1, 1, 1, 0, 0, 0, 0)) == M.BAD_ARG  # a chunk out of order
+    assert r.node.mode == mnode.ARMED
+    assert c.ack(M.STREAM, (10,)) == M.OK
+    assert upload(c, pts) == M.OK
+    for _ in range(40):
+        c.heartbeats(0.2)
+        if r.node.mode == mnode.ARMED:
+            break
+    assert r.node.goals_done == 1
+    assert abs(r.x - 0.7) < 0.02 and abs(r.y - 0.3) < 0.02
+    poses = c.of(M.POSE)
+    last = poses[-1].fields()
+    assert abs(last["x_mm"] - 700) < 20 and last["mode"] == mnode.ARMED
+    stats = c.of(M.HOST_STATS)[-1].fields()
+    assert stats["clients"] == 1 and stats["controlled"] == 1 and stats["bad_mac"] == 0
+
+
+def test_streams_share_a_budget_and_arrive_at_their_rate(robot):
+    r, lst = robot
+    a, b = Client(r, lst), Client(r, lst)
+    assert a.ack(M.STREAM, (15,), sign=False) == M.OK
+    assert b.ack(M.STREAM, (10,), sign=False) == M.BAD_ARG  # 25 > MAX_RATE_HZ together
+    assert b.ack(M.STREAM, (5,), sign=False) == M.OK
+    a.pump()
+    n0 = len(a.of(M.POSE)), len(b.of(M.POSE))
+    r.run(2.0)
+    a.pump()
+    b.pump()
+    assert abs(len(a.of(M.POSE)) - n0[0] - 30) <= 2 and abs(len(b.of(M.POSE)) - n0[1] - 10) <= 2
+
+
+def test_gains_and_configuration_are_relayed_to_the_slave_bit_exact(robot):
+    r, lst = robot
+    c = Client(r, lst)
+    gains = (2, 449999, 3750001, 80003)
+    assert c.ack(M.SET_GAINS, gains, run_s=0.3) == M.OK
+    for side in (0, 1):
+        c.send(M.GET_GAINS, (side,), sign=False, run_s=0.3)
+        assert c.of(M.GAINS)[-1].values == (side,) + gains[1:]
+    assert r.slave.node.gains_e4["l"] == list(gains[1:]) or tuple(r.slave.node.gains_e4["l"]) == gains[1:]
+    c.send(M.GET_CONFIG, (0,), sign=False, run_s=0.3)
+    assert c.of(M.CONFIG)
+    assert c.ack(M.SET_MODE, (M.ARMED, 0)) == M.OK
+    r.run(0.2)
+    assert c.ack(M.SET_GAINS, gains) == M.BAD_STATE  # the slave takes gains only disarmed
+
+
+def wheels_still_after(r, limit_s):
+    """Seconds of simulated time until both true wheel speeds are below 0.1 rad/s (None: not within limit_s)."""
+    t0 = r.t_us
+    done = []
+
+    def still(sim):
+        w = sim.slave.true_speeds(sim.slave.last_tick_us)
+        return abs(w[0]) < 0.1 and abs(w[1]) < 0.1
+
+    r.run(limit_s, until=lambda sim: still(sim) and not done.append(1))
+    return (r.t_us - t0) * 1e-6 if done else None
+
+
+def start_circle(r, lst):
+    c = Client(r, lst)
+    assert c.ack(M.SET_MODE, (M.ARMED, 0)) == M.OK
+    r.run(0.2)
+    assert c.ack(M.CURVE, (0, 1, 500, 0, 0)) == M.OK  # a circle of 0.5 m
+    c.heartbeats(1.0)
+    assert r.node.mode == mnode.RUNNING
+    w = r.slave.true_speeds(r.slave.last_tick_us)
+    assert min(abs(w[0]), abs(w[1])) > 10.0  # well under way
+    return c
+
+
+def test_the_controller_closing_its_connection_stops_the_robot_and_nothing_resumes(robot):
+    r, lst = robot
+    c = start_circle(r, lst)
+    c.sock.close()
+    t = wheels_still_after(r, 2.0)
+    assert t is not None and t < 0.5, t
+    r.run(1.0)
+    assert r.node.goal is None and r.node.mode == mnode.IDLE  # stopped, then disarmed once still
+    d = Client(r, lst)  # a new connection: nothing comes back by itself
+    d.heartbeats(1.0)
+    assert r.node.mode == mnode.IDLE and r.master.host.lost_controller == 1
+
+
+def test_a_silent_controller_is_lost_after_its_timeout(robot):
+    r, lst = robot
+    start_circle(r, lst)
+    t = wheels_still_after(r, 3.0)  # no more heartbeats: 0.5 s, then the wheels brake
+    assert t is not None and 0.5 <= t < 1.1, t
+    assert r.node.goal is None
+
+
+def test_a_client_that_reads_nothing_costs_the_robot_nothing():
+    lst = MemListener(capacity=64)  # its socket takes 64 bytes and then no more
+    r = RobotSim(listener=lst, key=KEY)
+    r.run(0.6)
+    c = Client(r, lst)
+    c.sock.send(c.peer.frame(M.STREAM, (20,), ack=False, sign=False))
+    r.run(2.0)
+    h = r.master.host
+    assert h.dropped > 30 and r.node.mode == mnode.IDLE and r.master.node.overruns == 0
