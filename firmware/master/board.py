@@ -16,11 +16,12 @@ import micropython
 
 from micropython import const
 
-from master.pins import MAINTENANCE
+from master.pins import MAINTENANCE, OLED_SCL, OLED_SDA
 
 _UART_BAUD = const(115200)
 _UART_RXBUF = const(256)  # bytes of UART0 ring buffer: 22 ms of the line (the port's default of 16 holds 1.3 ms)
 _CPU_HZ = const(160000000)  # the port runs at 80 MHz until told (80 or 160 only)
+_I2C_HZ = const(400000)  # SoftI2C (the ESP8266 has no I2C hardware): a page of the OLED takes about 3 ms
 _RETRY_MS = const(1000)  # after a failure, with nothing sent meanwhile, the node is built again
 _SETTINGS = "master.json"  # on the board's filesystem, beside main.py
 
@@ -38,6 +39,20 @@ def take_uart():
     return machine.UART(0, _UART_BAUD, rxbuf=_UART_RXBUF, timeout=0)  # timeout 0: readinto returns None at once
 
 
+def oled():
+    """The OLED status page (master/oled.py, docs/oled.md) on an SSD1306 at 0x3C, SDA GPIO4 / SCL GPIO5, through
+    the firmware's frozen `ssd1306` driver; None when no display answers (OSError) or the firmware lacks the driver
+    (a build other than FLASH_2M_ROMFS): the robot runs without a display."""
+    from master import oled as page
+
+    try:
+        import ssd1306
+    except ImportError:
+        return None
+    i2c = machine.SoftI2C(scl=machine.Pin(OLED_SCL), sda=machine.Pin(OLED_SDA), freq=_I2C_HZ)
+    return page.build(ssd1306.SSD1306_I2C, i2c)
+
+
 def start(uart):
     """The node on this board's UART and clock, with the settings of master.json. Its modules are imported here,
     after the REPL has let go of UART0: importing them is the slow part of the boot. Settings the node cannot be
@@ -49,6 +64,10 @@ def start(uart):
         node = MasterNode(uart, time, store.load(_SETTINGS))
     except Exception:  # (a second failure, with the defaults, goes to run(): a retry in a second)
         node = MasterNode(uart, time, None)
+    try:  # the display's driver clears it in one blocking 23 ms transfer: here, before the loop starts
+        node.oled = oled()
+    except Exception:  # (anything else a display can throw, MemoryError included: the robot runs without it)
+        node.oled = None
     # Collections only when an allocation fails: a function whose frame needs more than 11 words takes it from the
     # heap and gives it back at once, every call (py/objfun.c), and the stock _boot.py's threshold (a quarter of the
     # heap) would turn that churn into ~1 ms GC pauses in the position loop.

@@ -11,6 +11,7 @@ FILES = (
     ("master/follow.py", "master/follow.py"),
     ("master/goal.py", "master/goal.py"),
     ("master/slave_link.py", "master/slave_link.py"),
+    ("master/oled.py", "master/oled.py"),
     ("master/node.py", "master/node.py"),
     ("master/pins.py", "master/pins.py"),
     ("master/store.py", "master/store.py"),

@@ -49,10 +49,9 @@ class StatusPage:
         self.show_page = show_page
         self.period_ms = period_ms
         n = len(GLYPHS)
-        self._strip_buf = bytearray(8 * n)
-        strip = framebuf.FrameBuffer(self._strip_buf, 8 * n, 8, framebuf.MONO_VLSB)
+        strip = framebuf.FrameBuffer(bytearray(8 * n), 8 * n, 8, framebuf.MONO_VLSB)
         for i in range(n):
-            strip.text(GLYPHS[i:i + 1], 8 * i, 0, 1)  # (construction only: the slice is the one allocation)
+            strip.text(chr(GLYPHS[i]), 8 * i, 0, 1)  # (construction only: the str is the one allocation)
         self._strip = strip
         self._cell = framebuf.FrameBuffer(bytearray(8), 8, 8, framebuf.MONO_VLSB)
         glyph = bytearray(96)  # character code - 32 -> index in GLYPHS
@@ -66,7 +65,6 @@ class StatusPage:
             self.text[i] = _SPACE
         self.line = bytearray(COLS)  # the line being composed
         self._f32 = bytearray(4)
-        self._neg = False
         self._goal = None  # the goal whose kind _kind holds
         self._kind = b""
         fb.fill(0)
