@@ -234,13 +234,14 @@ def test_gains_and_configuration_are_relayed_to_the_slave_bit_exact(robot):
 
 
 def wheels_still_after(r, limit_s):
-    """Seconds of simulated time until both true wheel speeds are below 0.1 rad/s (None: not within limit_s)."""
+    """Seconds of simulated time until both true wheel speeds are below 0.5 rad/s (1.7 cm/s; None: not within
+    limit_s). Below that the PI output is inside the motors' dead-zone and the wheels coast to rest."""
     t0 = r.t_us
     done = []
 
     def still(sim):
         w = sim.slave.true_speeds(sim.slave.last_tick_us)
-        return abs(w[0]) < 0.1 and abs(w[1]) < 0.1
+        return abs(w[0]) < 0.5 and abs(w[1]) < 0.5
 
     r.run(limit_s, until=lambda sim: still(sim) and not done.append(1))
     return (r.t_us - t0) * 1e-6 if done else None
@@ -263,7 +264,7 @@ def test_the_controller_closing_its_connection_stops_the_robot_and_nothing_resum
     c = start_circle(r, lst)
     c.sock.close()
     t = wheels_still_after(r, 2.0)
-    assert t is not None and t < 0.5, t
+    assert t is not None and t < 0.4, t  # measured 0.31-0.32 s over 5 seeds
     r.run(1.0)
     assert r.node.goal is None and r.node.mode == mnode.IDLE  # stopped, then disarmed once still
     d = Client(r, lst)  # a new connection: nothing comes back by itself
@@ -275,7 +276,7 @@ def test_a_silent_controller_is_lost_after_its_timeout(robot):
     r, lst = robot
     start_circle(r, lst)
     t = wheels_still_after(r, 3.0)  # no more heartbeats: 0.5 s, then the wheels brake
-    assert t is not None and 0.5 <= t < 1.1, t
+    assert t is not None and 0.4 <= t < 0.8, t  # 0.60-0.64 s: 0.5 s less the last heartbeat's 0.2 s, then 0.3 s
     assert r.node.goal is None
 
 
