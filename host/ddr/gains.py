@@ -112,7 +112,7 @@ def check(gains, estimator, loop_hz, what):
         try:
             slave_config.check_gains("gains_" + side, gains_from_e4(gains[side]), estimator, loop_hz)
         except ValueError as exc:
-            raise DdrError("%s: %s (with the %s estimator at %d Hz: the slave refuses it; docs/anti-windup.md)" % (
+            raise DdrError("%s: %s (the slave refuses it with its %s estimator at %d Hz; docs/anti-windup.md)" % (
                 what, exc, estimator, loop_hz)) from None
 
 
