@@ -841,13 +841,23 @@ def build_parser():
                         description="push: checks FILE (the JSON ddr tune writes) by the firmware's own rules, sends "
                         "SET_GAINS per side, reads the gains back (GET_GAINS) and shows before -> after; the slave must "
                         "be DISARMED. pull: writes the board's gains in the same format (atomically), or to stdout.",
-                        epilog="Example: ddr gains push --port /dev/ttyUSB0 gains.json; ddr gains pull --port "
-                        "/dev/ttyUSB0 board.json")
-    gn.add_argument("action", choices=("push", "pull"), help="push FILE to the board, or pull the board's into FILE")
-    gn.add_argument("file", nargs="?", metavar="FILE", help="push: the gains JSON (required); pull: where to write it "
-                    "(default -: stdout)")
-    gn.add_argument("--port", required=True, metavar="URL", help="any pyserial URL (the slave's serial port)")
-    gn.set_defaults(func=cmd_gains)
+                        epilog="Example: ddr gains push gains.json --port /dev/ttyUSB0; ddr gains pull board.json "
+                        "--port /dev/ttyUSB0").add_subparsers(dest="action", required=True, metavar="push|pull")
+    for action, short, desc, what, kw in (
+            ("push", "send a gains file, read it back bit-exact, show before -> after",
+             "Checks FILE by the firmware's own rules (slave.config.check_gains, with the board's estimator and loop "
+             "rate), sends SET_GAINS per side (the slave must be DISARMED; it persists them), reads them back with "
+             "GET_GAINS and prints each gain before -> after. A bad file is refused before anything is sent.",
+             "the gains JSON (as ddr tune --out writes it)", {}),
+            ("pull", "write the board's gains as a gains file",
+             "Reads both sides' gains (GET_GAINS) and writes them in ddr tune's format, atomically (a temporary file, "
+             "then a rename), or to stdout.", "where to write them (default -: stdout)", {"nargs": "?"})):
+        ga = gn.add_parser(action, help=short, description=desc,
+                           epilog="Example: ddr gains %s %s --port /dev/ttyUSB0" % (action, "gains.json" if action ==
+                                                                                   "push" else "board.json"))
+        ga.add_argument("file", metavar="FILE", help=what, **kw)
+        ga.add_argument("--port", required=True, metavar="URL", help="any pyserial URL (the slave's serial port)")
+        ga.set_defaults(func=cmd_gains)
 
     bench = sub.add_parser("bench", help="performance figures (simulator speed, handler cost, CPU and RAM budgets)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
