@@ -11,8 +11,8 @@ from test_micropython import FIRMWARE, ROOT, run, tool
 sys.path.insert(0, str(ROOT / "tests" / "firmware"))
 from oled_rig import KNOWN, known, refreshed, scribble  # noqa: E402
 
-# unix-port bytes of the page's own objects (not the display's framebuffer): 2,144 measured
-PAGE_BOUND = 2400
+# unix-port bytes of the page's own objects (not the display's framebuffer): 2,656 measured
+PAGE_BOUND = 2800
 
 
 def upy_page():

@@ -3,9 +3,9 @@
 #
 # The page's text is a bytearray of character codes, composed by integer formatting of its own (no str, no float
 # arithmetic: a float is read through struct into a fixed-point int, so nothing allocates on the unix port either);
-# only the cells that changed are drawn, and only the pages whose line changed are sent. A character is drawn by two
-# blits: its glyph out of a strip drawn once by framebuf's text() into an 8x8 scratch buffer, then that into the
-# display's framebuffer. The display is the frozen `ssd1306` driver's SSD1306_I2C (a framebuf.FrameBuffer).
+# only the cells that changed are drawn, and only the pages whose line changed are sent. A character is one blit of
+# its glyph, out of a strip drawn once by framebuf's text(), into a FrameBuffer over its row's page of the display's
+# framebuffer (which clips it to the cell). The display is the frozen `ssd1306` driver's SSD1306_I2C (a framebuf.FrameBuffer).
 import struct
 
 import framebuf
@@ -41,19 +41,25 @@ KINDS = (("point", b"POINT"), ("points", b"POINTS"), ("path", b"PATH"), ("circle
 
 
 class StatusPage:
-    """The status page on `fb` (a MONO_VLSB framebuf.FrameBuffer of 128 x 64, the display's), sent by
-    show_page(page) (page 0..7: fb's bytes page*128 to page*128+127). step(node) does one unit of work a call."""
+    """The status page on `fb` (a MONO_VLSB framebuf.FrameBuffer of 128 x 64 over its bytes `fb.buffer`, as
+    ssd1306.SSD1306_I2C is), sent by show_page(page) (page 0..7: fb.buffer[page * 128:(page + 1) * 128]).
+    step(node) does one unit of work a call."""
 
     def __init__(self, fb, show_page, period_ms=PERIOD_MS):
         self.fb = fb
         self.show_page = show_page
         self.period_ms = period_ms
         n = len(GLYPHS)
-        strip = framebuf.FrameBuffer(bytearray(8 * n), 8 * n, 8, framebuf.MONO_VLSB)
+        # the glyphs one above the other (8 wide, 8 * n high: band i is glyph i's 8 columns), and one FrameBuffer
+        # per text row over its page of fb's bytes: a blit from the strip into a row is clipped to that row's 8 pixel
+        # rows, so one blit of 64 pixels draws a character
+        strip = framebuf.FrameBuffer(bytearray(8 * n), 8, 8 * n, framebuf.MONO_VLSB)
         for i in range(n):
-            strip.text(chr(GLYPHS[i]), 8 * i, 0, 1)  # (construction only: the str is the one allocation)
+            strip.text(chr(GLYPHS[i]), 0, 8 * i, 1)  # (construction only: the str is the one allocation)
         self._strip = strip
-        self._cell = framebuf.FrameBuffer(bytearray(8), 8, 8, framebuf.MONO_VLSB)
+        mv = memoryview(fb.buffer)
+        self._rows = [framebuf.FrameBuffer(mv[r * WIDTH:(r + 1) * WIDTH], WIDTH, 8, framebuf.MONO_VLSB)
+                      for r in range(ROWS)]
         glyph = bytearray(96)  # character code - 32 -> index in GLYPHS
         for c in range(96):
             glyph[c] = _UNKNOWN
@@ -195,18 +201,15 @@ class StatusPage:
         text = self.text
         glyph = self._glyph
         strip = self._strip
-        cell = self._cell
-        fb = self.fb
+        dst = self._rows[row]  # (dst.blit(...) below is a method call; taking dst.blit would build a bound method)
         base = row * COLS
-        y = row * 8
         changed = False
         i = 0
         while i < COLS:
             c = line[i]
             if c != text[base + i]:
                 text[base + i] = c
-                cell.blit(strip, -8 * (glyph[c - 32] if 32 <= c < 128 else _UNKNOWN), 0)
-                fb.blit(cell, 8 * i, y)
+                dst.blit(strip, 8 * i, -8 * (glyph[c - 32] if 32 <= c < 128 else _UNKNOWN))
                 changed = True
             i += 1
         return changed

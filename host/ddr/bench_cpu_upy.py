@@ -691,6 +691,78 @@ def host_paths(out, node):
         raise RuntimeError("master calibration: the host link sent nothing")
 
 
+class _OledNode:
+    """What the OLED page reads of the master, every field in use (a goal, the host link): its dearest lines."""
+
+    class _Odometry:
+        x = -1.2345  # m
+        y = 12.5
+        theta = -7.25  # rad
+
+    class _Link:
+        mode = M.ARMED
+        speed = [-12.34, 49.99]  # rad/s
+        frames_lost = 123456
+        heard_ms = 0
+
+        def age_ms(self):
+            return time.ticks_diff(time.ticks_ms(), self.heard_ms) & 0x1FFF
+
+    class _Host:
+        clients = 3
+        frames = 98765
+        refused = 4321
+        controlled = True
+
+    def __init__(self, goal):
+        self.clock = time
+        self.mode = 3
+        self.fault = 8
+        self.goal = goal
+        self.odometry = self._Odometry()
+        self.link = self._Link()
+        self._wheels = [-48.76, 50.0]
+        self.host = self._Host()
+
+
+def oled_paths(out, detail):
+    """master_oled_line: one line of the OLED status page composed and all 16 of its characters drawn (every cell
+    changed: the text it is compared with is cleared first, that clearing timed apart and taken out), the dearest of
+    the 8 lines (each in detail); master_oled_page: the Python side of one page sent, I2cPages.show on a bus of
+    Python stubs (the wire, and SoftI2C's C, are master_oled_i2c: ddr.cpucal.OLED_PAGE_I2C_US)."""
+    from master import goal as mgoal
+    from master import oled
+    from sim import oled_display as D
+
+    bus = D.QuietI2c()
+    display = D.SimDisplay(128, 64, bus)
+    pages = oled.I2cPages(bus, display.addr, display.buffer)
+    page = oled.StatusPage(display, pages.show)
+    node = _OledNode(mgoal.Goal("zigzag", [0, 1, 2, 3, 4, 5]))
+    node.goal.i = 3
+    text = memoryview(page.text)
+    blank = bytes(16)
+    compose = page._compose
+    per = []
+    for row in range(oled.ROWS):
+        cells = text[16 * row:16 * row + 16]
+
+        def cleared(n, _):
+            for _ in range(n):
+                cells[:] = blank
+
+        def line(n, _):
+            for _ in range(n):
+                cells[:] = blank
+                compose(node, row)
+
+        t_line, t_clear = best_pair(line, cleared, 400)
+        detail["master_oled_line_%d" % row] = t_line - t_clear
+        per.append(t_line - t_clear)
+    out["master_oled_line"] = max(per)
+    out["master_oled_page"] = call_cost(pages.show, (3,))
+
+
 def best_pair(f, g, n):
     """best() of f and of g, run by turns: a figure that is the difference of the two is not left to a machine
     that was busy for the one and not the other."""
@@ -730,6 +802,7 @@ def main():
     node_paths(unix)
     detail = {}
     master_paths(unix, detail)
+    oled_paths(unix, detail)
     reference(ref)
     print(json.dumps({"ref_us": ref, "unix_us": unix, "detail_us": detail}))
 

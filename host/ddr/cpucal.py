@@ -24,6 +24,12 @@ FLOAT_PATHS = ("tick", "master_tick_p", "master_tick_pd", "master_tick_pursuit",
 # Not measurable off the board: a settings write (LittleFS on the ESP8266's SPI flash: a 4 KB sector erase is
 # typically 30-50 ms; the write and the rename add a few ms). No callback runs meanwhile (flash cache off).
 STORE_SAVE_US = {"central": 40000.0, "pessimistic": 80000.0}
+# Not measurable off the board either: the wire time of one OLED page (master/oled.py's I2cPages.show, SoftI2C at
+# 400 kHz): two transactions, the address and 7 command bytes, the address and 129 data bytes, 138 bytes of 9 bits
+# (8 and the ACK) = 1242 bit times, 3.1 ms at 400 kHz. SoftI2C bit-bangs it in C with a 1 us half-bit delay
+# (500000 / freq, an integer) plus the GPIO writes around it: central 3.4 ms (~365 kHz, START/STOP and the byte loop
+# included); pessimistic 5.0 ms (~250 kHz). No callback runs meanwhile (the C loop never returns to the VM).
+OLED_PAGE_I2C_US = {"central": 3400.0, "pessimistic": 5000.0}
 HEAPSIZE = "256k"
 
 
@@ -62,6 +68,7 @@ def table(measured):
     for end in ("central", "pessimistic"):
         costs = _board(unix, f, end)
         costs["store_save"] = STORE_SAVE_US[end]
+        costs["master_oled_i2c"] = OLED_PAGE_I2C_US[end]
         board[end] = costs
     return {
         "about": "ESP8266 (160 MHz) microseconds per firmware path, the slave's and the master's (master_*); written "
