@@ -5,6 +5,8 @@
 import errno
 import socket
 
+_NOSIGNAL = getattr(socket, "MSG_NOSIGNAL", 0)
+
 
 class TcpConn:
     def __init__(self, sock):
@@ -23,7 +25,7 @@ class TcpConn:
 
     def write(self, data):
         try:
-            return self.sock.send(data)
+            return self.sock.send(data, _NOSIGNAL)  # a closed peer is an OSError here, never a SIGPIPE
         except (BlockingIOError, InterruptedError):
             return None
 

@@ -476,19 +476,13 @@ def cmd_sim_faults(args):
 
 
 def cmd_sim_serve(args):
-    from sim.endpoint import PtyEndpoint
-    from sim.slave_sim import SlaveSim
+    from ddr import serve
 
-    ep = PtyEndpoint(SlaveSim(link=True, seed=args.seed, store_path=args.store), realtime=True)
-    print("simulated slave on %s (115200 baud, real time); Ctrl-C stops it" % ep.start(), flush=True)
-    try:
-        while ep._thread is not None and ep._thread.is_alive():
-            ep._thread.join(0.5)
-    finally:
-        ep.close()
-    if ep.error:
-        raise DdrError("the simulated slave stopped: " + ep.error)
-    return 0
+    if args.robot:
+        return serve.serve_robot(args)
+    if args.key_file:
+        raise DdrError("--key-file is the robot's (ddr sim serve --robot)")
+    return serve.serve_slave(args)
 
 
 def cmd_sim_budget(args):
@@ -723,9 +717,26 @@ def build_parser():
     bud.add_argument("--json", action="store_true", help="print JSON")
     bud.set_defaults(func=cmd_sim_budget)
 
-    serve = sim.add_parser("serve", help="the simulated slave on a pty, for any serial program to open")
-    serve.add_argument("--seed", type=SEED, default=0)
+    serve = sim.add_parser(
+        "serve", help="the simulated slave (a pty) or whole robot (TCP) in real time, for any program to connect to",
+        description="Runs the simulated slave, or with --robot both boards, in (scaled) real time and prints the "
+                    "endpoints on its first line: the slave's pty (and socket:// URL with --tcp), or the robot's "
+                    "master host link as socket://127.0.0.1:PORT with the link key's file. It never stalls on a "
+                    "client that reads nothing (the bytes are dropped, as on a real link) and takes clients that "
+                    "come and go.",
+        epilog="examples:\n  ddr sim serve                      # the slave on a pty\n"
+               "  ddr sim serve --tcp 0              # ... and on a free localhost port\n"
+               "  ddr sim serve --robot --tcp 2323   # the robot: connect with ddr.link.RobotLink",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    serve.add_argument("--seed", type=SEED, default=0, help="simulation seed (default 0)")
     serve.add_argument("--store", metavar="PATH", help="the slave's settings file (default: a fresh temporary one)")
+    serve.add_argument("--robot", action="store_true", help="both boards: the master's host link on --tcp")
+    serve.add_argument("--tcp", type=_number(int, 0), metavar="PORT",
+                       help="TCP port on 127.0.0.1 (0: any free one; default: none for the slave, 2323 for the robot)")
+    serve.add_argument("--speed", type=_number(float, 0.1), default=1.0, metavar="X",
+                       help="simulated seconds per wall-clock second (default 1)")
+    serve.add_argument("--key-file", metavar="PATH",
+                       help="the robot's link key (64 hex digits; default: a fresh key in a new temporary file)")
     serve.set_defaults(func=cmd_sim_serve)
 
     si = sub.add_parser("sysid", help="identify each motor as a Hammerstein-Wiener model from bench CSV logs")

@@ -1,0 +1,105 @@
+# `ddr sim serve`: the simulated slave (a pty, and a TCP port if asked) or the whole robot (its master's host link
+# on a TCP port) in real time, for any program that takes a pyserial URL. Prints its endpoints on the first line.
+import os
+import secrets
+import signal
+import tempfile
+import time
+
+from ddr.errors import DdrError
+
+ROBOT_PORT = 2323  # as on the board (master.json's host_port)
+
+
+def _check(args):
+    if args.tcp is not None and args.tcp > 65535:
+        raise DdrError("--tcp %d: a TCP port is 0 to 65535" % args.tcp)
+    if args.speed > 100:
+        raise DdrError("--speed %g: at most 100 (the simulator runs the robot about 20x real time)" % args.speed)
+    _check_store(args.store)
+
+
+def _check_store(path):
+    if path is None:
+        return
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise DdrError("--store %s: no folder %s (the slave's settings would not be saved)" % (path, folder))
+    if not os.access(folder, os.W_OK):
+        raise DdrError("--store %s: folder %s is not writable" % (path, folder))
+
+
+def robot_key(path):
+    """The robot's link key: from the file given, else a fresh one written (owner-only) to a new temporary
+    file. Returns (key, path)."""
+    from ddr.link import LinkError, load_key
+
+    if path:
+        try:
+            return load_key(path), path
+        except LinkError as exc:
+            raise DdrError(str(exc)) from None
+    key = secrets.token_bytes(32)
+    folder = tempfile.mkdtemp(prefix="ddr-sim-")
+    path = os.path.join(folder, "robot.key")
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(key.hex() + "\n")
+    return key, path
+
+
+def _wait(alive, error, what):
+    """Until Ctrl-C (or SIGTERM), or the simulation stops by itself."""
+    signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        while alive():
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        return 0
+    if error():
+        raise DdrError("the simulated %s stopped: %s" % (what, error()))
+    return 0
+
+
+def serve_slave(args):
+    from sim.endpoint import PtyEndpoint
+    from sim.slave_sim import SlaveSim
+
+    _check(args)
+    try:
+        ep = PtyEndpoint(SlaveSim(link=True, seed=args.seed, store_path=args.store), realtime=True,
+                         speed=args.speed, tcp_port=args.tcp)
+    except OSError as exc:
+        raise DdrError("--tcp %s: %s" % (args.tcp, exc.strerror or exc)) from None
+    pty = ep.start()
+    tcp = " and %s" % ep.tcp.url if ep.tcp is not None else ""
+    print("simulated slave on %s%s (115200 baud, real time x%g); Ctrl-C stops it" % (pty, tcp, args.speed),
+          flush=True)
+    try:
+        return _wait(lambda: ep._thread is not None and ep._thread.is_alive(), lambda: ep.error, "slave")
+    finally:
+        ep.close()
+
+
+def serve_robot(args):
+    from sim.endpoint import RobotServer
+    from sim.net import TcpListener
+    from sim.robot_sim import RobotSim
+
+    _check(args)
+    key, key_path = robot_key(args.key_file)
+    port = ROBOT_PORT if args.tcp is None else args.tcp
+    try:
+        listener = TcpListener(port)
+    except OSError as exc:
+        raise DdrError("--tcp %d: %s (--tcp 0 picks any free port)" % (port, exc.strerror or exc)) from None
+    robot = RobotSim(seed=args.seed, store_path=args.store, listener=listener, key=key)
+    server = RobotServer(robot, speed=args.speed)
+    server.start()
+    print("simulated robot: master socket://127.0.0.1:%d  key %s  (real time x%g); Ctrl-C stops it"
+          % (listener.port, key_path, args.speed), flush=True)
+    try:
+        return _wait(server.alive, lambda: server.error, "robot")
+    finally:
+        server.close()
+        listener.close()
