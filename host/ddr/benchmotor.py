@@ -111,7 +111,10 @@ def run(link, port, profile, side, out, pace=None, ttl_ms=TTL_MS, refresh_s=REFR
         for t in command_times(profile, refresh_s):
             pace.sleep_until(t)
             u = profile.duty_at(t)
-            link.send(M.SET_DUTY, (u * sides[0], u * sides[1], ttl_ms))
+            try:
+                link.send(M.SET_DUTY, (u * sides[0], u * sides[1], ttl_ms))
+            except LinkError as exc:
+                raise logger.LinkLost("the link to the slave failed: %s" % exc) from None
             if logger.drain(link, source, rec):
                 heard = time.monotonic()
             err = logger.link_error(link)
@@ -139,7 +142,7 @@ def run(link, port, profile, side, out, pace=None, ttl_ms=TTL_MS, refresh_s=REFR
         logger.close(stream)
     kept = "%s kept in %s" % (logger.summary(rec) if rec else "0 rows", name)
     if failure is not None:
-        raise DdrError("%s%s; %s" % (failure, stopped, kept))
+        raise DdrError("%s%s%s" % (failure, stopped, "" if isinstance(failure, logger.OutputError) else "; " + kept))
     if interrupted:
         print("ddr: interrupted%s; %s" % (stopped, kept), file=sys.stderr)
         return 130

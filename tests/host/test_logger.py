@@ -206,12 +206,14 @@ class FillsUp(io.StringIO):
     def __init__(self, lines):
         super().__init__()
         self.left = lines
+        self.kept = ""  # what reached the disk (readable after close)
 
     def write(self, s):
         if self.left <= 0:
             raise OSError(28, "No space left on device")
         if not s.startswith("#"):
             self.left -= s.count("\n")
+        self.kept += s
         return super().write(s)
 
 
