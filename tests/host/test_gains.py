@@ -141,3 +141,18 @@ def test_push_needs_a_file(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["gains", "push", "--port", "/dev/nonexistent-port"])
     assert exc.value.code == 2 and "required: FILE" in capsys.readouterr().err
+
+
+def test_push_and_pull_over_localhost_tcp(tmp_path, capsys):
+    ep = PtyEndpoint(SlaveSim(link=True, store_path=str(tmp_path / "slave.json")), tcp_port=0)
+    ep.start()
+    link = SerialLink(ep.tcp.url, ack_timeout_s=2.0, retries=1)
+    try:
+        f = tune_file(tmp_path / "g.json", (50.0, 400.0, 9.5), (50.0, 400.0, 9.5))
+        assert gains.main("push", ep.tcp.url, f, link=link) == 0
+        assert ep.sim.node.gains_e4 == {"l": [500000, 4000000, 95000], "r": [500000, 4000000, 95000]}
+        assert gains.main("pull", ep.tcp.url, str(tmp_path / "back.json"), link=link) == 0
+        assert gains.load_file(str(tmp_path / "back.json")) == ep.sim.node.gains_e4
+    finally:
+        link.close()
+        ep.close()

@@ -82,7 +82,7 @@ def unplug(ep):
     ep.unplugged = True
 
 
-def drive(ep, fn, step_s=0.02, limit=2000, between=None):
+def drive(ep, fn, step_s=0.02, limit=2000, between=None, advance_timeout_s=60.0):
     """fn() in a thread while the simulated slave is stepped; returns fn's result (or raises its exception)."""
     box = {}
 
@@ -99,7 +99,7 @@ def drive(ep, fn, step_s=0.02, limit=2000, between=None):
             break
         if between is not None and between(k):
             break
-        ep.advance(step_s)
+        ep.advance(step_s, timeout_s=advance_timeout_s)
     t.join(60.0)
     assert not t.is_alive(), "the logger did not finish"
     if "error" in box:
@@ -274,3 +274,27 @@ def test_the_cli_refuses_a_missing_folder_before_opening_the_port(tmp_path, caps
     assert main(["log", "--port", "/dev/nonexistent-port", "--out", str(tmp_path / "no" / "x.csv")]) == 2
     assert capsys.readouterr().err.strip() == "ddr: error: cannot write %s: no folder %s" % (
         tmp_path / "no" / "x.csv", tmp_path / "no")
+
+
+@pytest.mark.xfail(strict=True, raises=RuntimeError, reason="sim.endpoint.TcpSlaveEndpoint reads its accepted "
+                   "socket blocking (accept() on Linux returns a blocking socket): a client that only listens stalls "
+                   "the simulated slave; remove this mark once pump() sets the connection non-blocking")
+def test_log_over_localhost_tcp(tmp_path):
+    """The same log through `ddr sim serve --tcp`'s endpoint: a socket:// URL instead of the pty."""
+    ep = PtyEndpoint(SlaveSim(link=True, store_path=str(tmp_path / "slave.json"), noise_rad_s=0.0), tcp_port=0)
+    ep.start()
+    url = ep.tcp.url
+    assert url.startswith("socket://127.0.0.1:")
+    link = SerialLink(url, ack_timeout_s=2.0, retries=1)
+    try:
+        out = tmp_path / "tcp.csv"
+        assert drive(ep, lambda: logger.run(url, str(out), frames=30, link=link, silence_s=5.0),
+                     advance_timeout_s=5.0) == 0
+        text = out.read_text()
+        assert text.startswith("# ddr telemetry log of the slave on %s\n" % url)
+        assert "# gains_l: kp 45 duty per rad/s, ki 375 duty per rad, awc_gain 8 /s (x 10^4: 450000 3750000 80000)" \
+            in text.splitlines()
+        assert len(data_rows(text)) == 30
+    finally:
+        link.close()
+        ep.close()
