@@ -25,9 +25,10 @@ _TX_PATH = {M.SET_SPEED: "master_tx_SET_SPEED", M.HEARTBEAT: "master_tx_HEARTBEA
 
 class MasterSim:
     def __init__(self, rx_line, tx_line, config=None, cpu="central", cpu_factor=1.0, start_ticks_us=START_TICKS,
-                 exact_passes=False, listener=None, key=None, seed=0):
+                 exact_passes=False, listener=None, key=None, seed=0, oled=False):
         """rx_line: the slave's line to the master; tx_line: the master's to the slave (sim.uart.UartLine).
-        listener: the host link's listening socket (sim/net.py), key: its link key (None: read-only)."""
+        listener: the host link's listening socket (sim/net.py), key: its link key (None: read-only); oled: an
+        SSD1306 on the I2C bus (its panel's RAM: self.i2c.ram)."""
         self.clock = SimClock(start_ticks_us)
         self.rx = rx_line
         self.uart = SimUart(self.clock, rx_line, tx_line)
@@ -40,6 +41,13 @@ class MasterSim:
                                  lambda n: bytes(rng.getrandbits(8) for _ in range(n)),
                                  self.node.cfg["host_timeout_ms"])
             self.node.host = self.host
+        self.i2c = None
+        if oled:
+            from sim import oled_display  # (first: under CPython it provides framebuf)
+            from master import oled as page
+
+            self.i2c = oled_display.SimI2c()
+            self.node.oled = page.build(oled_display.SimDisplay, self.i2c)
         self.costs = board_costs(cpu, cpu_factor)
         self.cpu = CpuAccount(self.costs)
         self.exact_passes = exact_passes
@@ -97,6 +105,7 @@ class MasterSim:
         host = self.host
         if host is not None:
             h0 = (host.reads, host.checked, host.frames + host.refused, host.sent, host.planned)
+        node.oled_unit = 0
         ticked = node.poll()
         cpu.passes += 1
         cpu.polled += 1
@@ -111,6 +120,8 @@ class MasterSim:
             work += c(_RX_PATH.get(msg_id, "master_rx_ACK"))
         for msg_id in uart.writes:
             work += c(_TX_PATH.get(msg_id, "tx_ACK"))
+        if node.oled_unit:
+            work += c("master_oled_line") if node.oled_unit == 1 else c("master_oled_page") + c("master_oled_i2c")
         if host is not None:
             now = (host.reads, host.checked, host.frames + host.refused, host.sent, host.planned)
             for path, a, b in zip(_HOST_PATHS, h0, now):

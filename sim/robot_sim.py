@@ -35,7 +35,7 @@ def true_geometry(geometry=None):
 class RobotSim:
     def __init__(self, slave_config=None, master_config=None, motors=None, geometry=None, seed=0, cpu="central",
                  cpu_factor=1.0, uart_faults=None, uart_faults_up=None, pose=(0.0, 0.0, 0.0), noise_rad_s=0.02,
-                 load=None, coupling=0.0, store_path=None, listener=None, key=None):
+                 load=None, coupling=0.0, store_path=None, listener=None, key=None, oled=False):
         self.r_l, self.r_r, self.sep = true_geometry(geometry)
         self.slave = SlaveSim(config=slave_config, motors=motors, seed=seed, link=True, uart_faults=uart_faults,
                               cpu=cpu, cpu_factor=cpu_factor, noise_rad_s=noise_rad_s, load=load, coupling=coupling,
@@ -43,7 +43,7 @@ class RobotSim:
         if uart_faults_up:
             self.slave.up.faults.update(uart_faults_up)
         self.master = MasterSim(self.slave.up, self.slave.down, master_config, cpu=cpu, cpu_factor=cpu_factor,
-                                listener=listener, key=key, seed=seed)
+                                listener=listener, key=key, seed=seed, oled=oled)
         self.x, self.y, self.theta = pose
         self.master.node.odometry.set_pose(*pose)
         self._phi = self.slave.wheel_angles(0.0)

@@ -7,7 +7,6 @@ import struct
 from common import frame
 
 HEARTBEAT = 0x01
-HELLO = 0x02
 SET_SPEED = 0x10
 SET_GAINS = 0x11
 GET_GAINS = 0x12
@@ -17,26 +16,18 @@ GET_CONFIG = 0x15
 CONFIG = 0x16
 SET_DUTY = 0x17
 TELEMETRY = 0x20
-POSE = 0x21
 ACK = 0x30
 ERROR = 0x31
 LINK_STATS = 0x32
-HOST_STATS = 0x33
 SET_MODE = 0x40
 ESTOP = 0x41
-STOP = 0x42
-STREAM = 0x43
-GOTO = 0x50
-PATH_BEGIN = 0x51
-PATH_POINTS = 0x52
-PATH_GO = 0x53
-CURVE = 0x54
 
 # id: struct format (little-endian). Names and field names live with the host tools (ddr.protocol), so the board
-# carries only what it executes (RAM is the ESP8266's scarcest resource).
+# carries only what it executes (RAM is the ESP8266's scarcest resource). The host link's own messages (host <->
+# master) are in common/host_messages.py, which the slave never imports; SIZES and SCHEMAS cover both (they stay in
+# flash), UART_SIZES only these.
 FORMATS = {
     HEARTBEAT: "<IBBB",
-    HELLO: "<IIBBB",
     SET_SPEED: "<hhH",
     SET_GAINS: "<Biii",
     GET_GAINS: "<B",
@@ -46,20 +37,11 @@ FORMATS = {
     CONFIG: "<BBBBBHHH",
     SET_DUTY: "<hhH",
     TELEMETRY: "<IhhhhiihhBB",
-    POSE: "<IiihhhhhhhBBBB",
     ACK: "<BBB",
     ERROR: "<BHH",
     LINK_STATS: "<HHHHHHHH",
-    HOST_STATS: "<HHHHHHHHBB",
     SET_MODE: "<BB",
     ESTOP: "<B",
-    STOP: "<B",
-    STREAM: "<B",
-    GOTO: "<iihB",
-    PATH_BEGIN: "<HB",
-    PATH_POINTS: "<HBiiiiii",
-    PATH_GO: "<HH",
-    CURVE: "<BBHBB",
 }
 
 # ACK results
@@ -67,9 +49,7 @@ OK = 0
 BAD_ARG = 1
 BAD_STATE = 2
 UNSUPPORTED = 3
-BUSY = 4  # another client controls the robot
-AUTH = 5  # the frame needs authentication (or its MAC, counter or key failed)
-NO_REPLY = 6  # the master relayed the request and the slave did not answer
+# (4 BUSY, 5 AUTH and 6 NO_REPLY are the host link's: common/host_messages.py)
 
 # modes (HEARTBEAT.mode, TELEMETRY.mode, SET_MODE.mode)
 DISARMED = 0

@@ -24,6 +24,9 @@ _CPU_HZ = const(160000000)  # the port runs at 80 MHz until told (80 or 160 only
 _I2C_HZ = const(400000)  # SoftI2C (the ESP8266 has no I2C hardware): a page of the OLED takes about 3 ms
 _RETRY_MS = const(1000)  # after a failure, with nothing sent meanwhile, the node is built again
 _SETTINGS = "master.json"  # on the board's filesystem, beside main.py
+_WIFI = "wifi.json"  # {"ssid": ..., "password": ...}: the network the host link joins (none: no Wi-Fi)
+_KEY = "host.key"  # the link key, 64 hex digits (none: the host link is read-only)
+_GC_FREE = const(6144)  # bytes of free heap below which the host link's garbage is collected
 
 
 def maintenance_requested():
@@ -53,10 +56,65 @@ def oled():
     return page.build(ssd1306.SSD1306_I2C, i2c)
 
 
-def start(uart):
-    """The node on this board's UART and clock, with the settings of master.json. Its modules are imported here,
-    after the REPL has let go of UART0: importing them is the slow part of the boot. Settings the node cannot be
-    built on (store.load refuses what config.merged refuses) mean the defaults, as a missing file does."""
+def wifi():
+    """The host link's network (docs/host-link.md): station mode on wifi.json's network (joined in the background;
+    the access point a fresh board starts is turned off), a non-blocking TCP server on master.json's host_port,
+    and the link key of host.key (both files written over USB by `ddr provision`). Returns (listener, key pads or None: read-only), or
+    None without wifi.json: the radio stays off and the robot is driven over nothing but its own goals."""
+    import json
+
+    try:
+        with open(_WIFI) as f:
+            w = json.load(f)
+        ssid = w["ssid"]
+        password = w.get("password", "")
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    import binascii
+
+    import network
+    import socket
+
+    from common import auth
+    from master import config, store
+
+    try:
+        port = config.merged(store.load(_SETTINGS))["host_port"]
+    except Exception:  # (start() falls back to the defaults too)
+        port = config.DEFAULTS["host_port"]
+    network.WLAN(network.AP_IF).active(False)
+    sta = network.WLAN(network.STA_IF)
+    sta.active(True)
+    if not sta.isconnected():
+        sta.connect(ssid, password)  # returns at once; the SDK keeps trying
+    pad = None
+    try:
+        with open(_KEY) as f:
+            key = binascii.unhexlify(f.read().strip())
+        if len(key) == auth.KEY_LEN:
+            pad = auth.pads(key)
+    except (OSError, ValueError):
+        pass
+    s = socket.socket()
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    s.bind(socket.getaddrinfo("0.0.0.0", port)[0][-1])
+    s.listen(2)
+    s.setblocking(False)
+    return s, pad
+
+
+def _collect():
+    """After an authenticated frame (its HMAC leaves a few hundred bytes of garbage): a collection, in a pass with
+    time to spare, once the free heap runs low, so that none falls at an allocation in the position loop."""
+    if gc.mem_free() < _GC_FREE:
+        gc.collect()
+
+
+def start(uart, net=None):
+    """The node on this board's UART and clock, with the settings of master.json, and the host link on `net`
+    (wifi()'s). Its modules are imported here, after the REPL has let go of UART0: importing them is the slow part
+    of the boot. Settings the node cannot be built on (store.load refuses what config.merged refuses) mean the
+    defaults, as a missing file does."""
     from master import store
     from master.node import MasterNode
 
@@ -64,6 +122,10 @@ def start(uart):
         node = MasterNode(uart, time, store.load(_SETTINGS))
     except Exception:  # (a second failure, with the defaults, goes to run(): a retry in a second)
         node = MasterNode(uart, time, None)
+    if net is not None:
+        from master.host_link import HostLink
+
+        node.host = HostLink(node, net[0], net[1], os.urandom, node.cfg["host_timeout_ms"], _collect)
     try:  # the display's driver clears it in one blocking 23 ms transfer: here, before the loop starts
         node.oled = oled()
     except Exception:  # (anything else a display can throw, MemoryError included: the robot runs without it)
@@ -93,6 +155,8 @@ def run():
     (the old node is unreferenced by then: serve() held the only reference). Only SystemExit passes, which nothing
     in the firmware raises."""
     uart = None
+    net = None
+    tried = False  # the listening socket outlives a rebuilt node: made once, as the UART
     while True:
         try:
             if uart is None:
@@ -100,6 +164,9 @@ def run():
                     micropython.kbd_intr(3)  # the REPL's Ctrl-C back (main.py turned it off)
                     return
                 uart = take_uart()
-            serve(start(uart))
+            if not tried:
+                tried = True
+                net = wifi()
+            serve(start(uart, net))
         except (Exception, KeyboardInterrupt):
             time.sleep_ms(_RETRY_MS)

@@ -20,13 +20,15 @@ except ImportError:  # CPython
         return x
 
 from common import auth, frame
+from common import host_messages as H
 from common import messages as M
 from master import paths
 
 MAX_CLIENTS = const(2)
 MAX_RATE_HZ = const(20)  # telemetry frames per second, all clients together (docs/host-link.md: the CPU budget)
 _RX_CHUNK = const(64)  # bytes read per client per poll
-_READ_MS = const(20)  # sockets read at most this often (once a tick: a read costs even when empty)
+_READ_MS = const(40)  # sockets read at most this often (a read costs about 1 ms even when empty)
+_STARVE_MS = const(100)  # and at least this often, even in a pass with little time before the tick
 _ACCEPT_MS = const(250)  # new connections looked for this often
 _HEARTBEAT_MS = const(500)  # HEARTBEAT to every client (a host calls the robot lost after 1 s without)
 _STATS_MS = const(1000)  # HOST_STATS to every streaming client
@@ -40,9 +42,9 @@ PATH_ROUND = const(3)
 CIRCLE = const(0)
 LEMNISCATE = const(1)
 ZIGZAG = const(2)
-_POSE_FMT = M.FORMATS[M.POSE]
+_POSE_FMT = H.FORMATS[H.POSE]
 _HB_FMT = M.FORMATS[M.HEARTBEAT]
-_STATS_FMT = M.FORMATS[M.HOST_STATS]
+_STATS_FMT = H.FORMATS[H.HOST_STATS]
 _ACK_FMT = M.FORMATS[M.ACK]
 
 
@@ -67,16 +69,19 @@ class _Client:
 
 
 class HostLink:
-    def __init__(self, node, listener, key_pad, urandom, timeout_ms=500):
+    def __init__(self, node, listener, key_pad, urandom, timeout_ms=500, collect=None):
         """listener: a non-blocking listening socket (accept() raises OSError when nobody waits); key_pad:
-        auth.pads(key) or None (no key: the link is read-only); urandom(n): n random bytes (the nonces)."""
+        auth.pads(key) or None (no key: the link is read-only); urandom(n): n random bytes (the nonces);
+        collect(): called after a poll that checked a MAC (the board collects its garbage there)."""
+        self.collect = collect
         self.node = node
         self.clock = node.clock
         self.listener = listener
         self.pad = key_pad
         self.urandom = urandom
         self.timeout_ms = timeout_ms
-        self.clients = []  # type: list
+        self.conns = []  # type: list
+        self.clients = 0  # len(conns), for the OLED
         self.controller = None
         self._buf = bytearray(_RX_CHUNK)
         now = self.clock.ticks_ms()
@@ -111,18 +116,22 @@ class HostLink:
 
     # the main loop's calls ------------------------------------------------------------------------------------
 
-    def poll(self):
-        """Between ticks: new connections now and then, and what the clients sent. Returns True if it did work."""
+    def poll(self, roomy=True):
+        """Between ticks: new connections now and then, and what the clients sent. Returns True if it did work.
+        roomy: the next tick is far enough away; if not, the sockets are read only when they have waited
+        _STARVE_MS (the tick is then late by a frame's handling: a busy loop must not starve its controller)."""
         clock = self.clock
         now = clock.ticks_ms()
-        if clock.ticks_diff(now, self._read_ms) < _READ_MS:
+        waited = clock.ticks_diff(now, self._read_ms)
+        if waited < _READ_MS or (waited < _STARVE_MS and not roomy):
             return False
         self._read_ms = now
         if clock.ticks_diff(now, self._accept_ms) >= _ACCEPT_MS:
             self._accept_ms = now
             self._accept()
         buf = self._buf
-        for c in self.clients:
+        checked = self.checked
+        for c in self.conns:
             self.reads += 1
             try:
                 n = c.sock.readinto(buf)
@@ -135,6 +144,8 @@ class HostLink:
             else:
                 c.parser.feed(buf, n)
         self._drop_closed()
+        if self.checked != checked and self.collect is not None:
+            self.collect()
         return True
 
     def tick(self):
@@ -155,7 +166,7 @@ class HostLink:
                 node.disarm()
         if self._relay is not None and not node.link.busy():
             self._relay_done()
-        if not self.clients:
+        if not self.conns:
             return
         hb = clock.ticks_diff(now, self._hb_ms) >= _HEARTBEAT_MS
         if hb:
@@ -163,7 +174,7 @@ class HostLink:
         stats = clock.ticks_diff(now, self._stats_ms) >= _STATS_MS
         if stats:
             self._stats_ms = now
-        for c in self.clients:
+        for c in self.conns:
             if c.rate_hz and clock.ticks_diff(now, c.next_ms) >= 0:
                 c.next_ms = clock.ticks_add(c.next_ms, c.period_ms)
                 if clock.ticks_diff(now, c.next_ms) >= 0:  # fallen behind: start again from now
@@ -186,7 +197,7 @@ class HostLink:
         except OSError:  # nobody waiting
             return
         sock = got[0]
-        if len(self.clients) >= MAX_CLIENTS:
+        if len(self.conns) >= MAX_CLIENTS:
             try:
                 sock.close()
             except OSError:
@@ -195,20 +206,22 @@ class HostLink:
         sock.setblocking(False)
         nonce = self.urandom(auth.NONCE_LEN)
         c = _Client(self, sock, self.pad, nonce)
-        self.clients.append(c)
+        self.conns.append(c)
+        self.clients = len(self.conns)
         tx = c.tx
-        struct.pack_into(M.FORMATS[M.HELLO], tx.payload, 0,
+        struct.pack_into(H.FORMATS[H.HELLO], tx.payload, 0,
                          nonce[0] | (nonce[1] << 8) | (nonce[2] << 16) | (nonce[3] << 24),
                          nonce[4] | (nonce[5] << 8) | (nonce[6] << 16) | (nonce[7] << 24),
                          0 if self.pad is None else 1, 1 if self.controller is not None else 0, MAX_RATE_HZ)
-        self._write(c, tx.finish(M.HELLO))
+        self._write(c, tx.finish(H.HELLO))
 
     def _drop_closed(self):
-        i = len(self.clients) - 1
+        i = len(self.conns) - 1
         while i >= 0:
-            c = self.clients[i]
+            c = self.conns[i]
             if c.closed:
-                self.clients.pop(i)
+                self.conns.pop(i)
+                self.clients = len(self.conns)
                 try:
                     c.sock.close()
                 except OSError:
@@ -229,7 +242,7 @@ class HostLink:
             self._disarm_when_still = True
 
     def close(self):
-        for c in self.clients:
+        for c in self.conns:
             c.closed = True
         self._drop_closed()
 
@@ -262,16 +275,16 @@ class HostLink:
                          int(w[0] * 100.0), int(w[1] * 100.0), int(link.speed[0] * 100.0),
                          int(link.speed[1] * 100.0), link.duty[0], link.duty[1], node.mode, node.fault,
                          0 if g is None else g.i, 0 if g is None else len(g.legs))
-        self._write(c, tx.finish(M.POSE))
+        self._write(c, tx.finish(H.POSE))
 
     def _send_stats(self, c):
         link = self.node.link
         tx = c.tx
         struct.pack_into(_STATS_FMT, tx.payload, 0, link.frames_lost & 0xFFFF, link.parser.rejected() & 0xFFFF,
                          link.reboots & 0xFFFF, self.frames & 0xFFFF, self.bad_mac & 0xFFFF, self.stale & 0xFFFF,
-                         self.no_auth & 0xFFFF, self.dropped & 0xFFFF, len(self.clients),
+                         self.no_auth & 0xFFFF, self.dropped & 0xFFFF, self.clients,
                          1 if self.controller is c else (2 if self.controller is not None else 0))
-        self._write(c, tx.finish(M.HOST_STATS))
+        self._write(c, tx.finish(H.HOST_STATS))
 
     # receiving ------------------------------------------------------------------------------------------------
 
@@ -288,7 +301,7 @@ class HostLink:
         if result >= 0:
             if result == M.OK:
                 self.frames += 1
-            elif result == M.AUTH or result == M.BUSY:
+            elif result == H.AUTH or result == H.BUSY:
                 self.refused += 1
             if ack:
                 self._ack(c, msg_id, seq, result)
@@ -307,7 +320,7 @@ class HostLink:
                     self.stale += 1
                 else:
                     self.no_auth += 1
-                return M.AUTH
+                return H.AUTH
             authed = True
             if self.controller is None:
                 self.controller = c
@@ -317,37 +330,37 @@ class HostLink:
         if msg_id == M.ESTOP:
             node.estop()
             return M.OK
-        if msg_id == M.STOP:
+        if msg_id == H.STOP:
             node.stop()
             return M.OK
         if msg_id == M.HEARTBEAT:
             return M.OK
-        if msg_id == M.STREAM:
+        if msg_id == H.STREAM:
             return self._stream(c, body[4])
         if msg_id == M.GET_GAINS or msg_id == M.GET_CONFIG:
             return self._relay_start(c, msg_id, M.unpack(msg_id, body), body[2])
         if not authed:
             self.no_auth += 1
-            return M.AUTH
+            return H.AUTH
         if self.controller is not c:
-            return M.BUSY
-        v = M.unpack(msg_id, body)
+            return H.BUSY
+        v = H.unpack(msg_id, body) if msg_id in H.FORMATS else M.unpack(msg_id, body)
         if msg_id == M.SET_MODE:
             return self._set_mode(v[0], v[1])
-        if msg_id == M.GOTO:
+        if msg_id == H.GOTO:
             return self._goto(v)
-        if msg_id == M.PATH_BEGIN:
+        if msg_id == H.PATH_BEGIN:
             if not 1 <= v[0] <= paths.MAX_POINTS or v[1] > PATH_ROUND:
                 return M.BAD_ARG
             self._path_n = v[0]
             self._path_kind = v[1]
             self._path_got = 0
             return M.OK
-        if msg_id == M.PATH_POINTS:
+        if msg_id == H.PATH_POINTS:
             return self._points(v)
-        if msg_id == M.PATH_GO:
+        if msg_id == H.PATH_GO:
             return self._path_go(v[0], v[1])
-        if msg_id == M.CURVE:
+        if msg_id == H.CURVE:
             return self._curve(v)
         if msg_id == M.SET_GAINS or msg_id == M.SET_CONFIG:
             return self._relay_start(c, msg_id, v, body[2])
@@ -355,7 +368,7 @@ class HostLink:
 
     def _stream(self, c, rate):
         others = 0
-        for o in self.clients:
+        for o in self.conns:
             if o is not c:
                 others += o.rate_hz
         if rate + others > MAX_RATE_HZ:
@@ -438,7 +451,7 @@ class HostLink:
         """A gains or configuration request, passed to the slave; its answer goes back in a later tick."""
         node = self.node
         if self._relay is not None or node.link.busy() or node._want >= 0:
-            return M.BUSY
+            return H.BUSY
         if node.mode != 1:  # IDLE: the slave is disarmed (it refuses these while driving)
             return M.BAD_STATE
         self._relay = c
@@ -454,10 +467,12 @@ class HostLink:
     def _relay_done(self):
         c = self._relay
         self._relay = None
+        if c is None:
+            return
         link = self.node.link
         msg_id = self._relay_id
         if link.req_state == 3:  # TIMED_OUT
-            result = M.NO_REPLY
+            result = H.NO_REPLY
         else:
             result = link.req_result
         if result == M.OK and msg_id == M.GET_GAINS and link.gains is not None:

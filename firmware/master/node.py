@@ -43,9 +43,10 @@ F_STUCK = 8  # a leg of the goal made no progress for 3 s (goal.py)
 LOST_MS = 200  # ten telemetry frames missed
 _HEARTBEAT_TICKS = const(10)  # 5 Hz at 50 Hz
 # The host link's reads and the OLED's units of work run in passes that leave at least this much before the next
-# tick (board us: an HMAC check and a frame handled, or a unit of the display's work; docs/cpu.md). Late by
-# a little if a frame needs more: the tick is late, never skipped.
-_BACKGROUND_US = const(3000)
+# tick (board us; docs/cpu.md): a read with an HMAC check and a frame handled (late by a little if a frame needs
+# more: the tick is late, never skipped), and a display unit (a line drawn, or a page sent: up to 5.4 ms).
+_HOST_US = const(3000)
+_OLED_US = const(6000)
 
 
 class MasterNode:
@@ -83,6 +84,7 @@ class MasterNode:
         self._clearing = False
         self.host = None  # master.host_link.HostLink, when the board has Wi-Fi
         self.oled = None  # master.oled's status page, when a display answered
+        self.oled_unit = 0  # what its last step did (master.oled: NOTHING, LINE, PAGE; the simulator charges it)
 
     # commands (the host link calls these; each returns an ACK result) -----------------------------------------
 
@@ -150,12 +152,13 @@ class MasterNode:
             if clock.ticks_diff(self._next, clock.ticks_us()) <= 0:
                 self._tick()
                 return True
-            if self.link.receive() or clock.ticks_diff(self._next, clock.ticks_us()) < _BACKGROUND_US:
+            if self.link.receive():
                 return False
-            if self.host is not None and self.host.poll():  # (it reads only every few ms)
+            slack = clock.ticks_diff(self._next, clock.ticks_us())
+            if self.host is not None and self.host.poll(slack >= _HOST_US):  # (it reads only every few ms)
                 return False
-            if self.oled is not None:
-                self.oled.step(self)
+            if self.oled is not None and slack >= _OLED_US:
+                self.oled_unit = self.oled.step(self)
             return False
         except Exception:
             if self.reraise:

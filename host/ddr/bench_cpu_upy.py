@@ -13,6 +13,7 @@ import time
 import micropython
 
 from common import frame
+from common import host_messages as H
 from common import messages as M
 from sim.hal import GpioPort, SimPin, SimPWM, PwmBank
 from slave import app
@@ -615,7 +616,7 @@ def signed(pad, nonce, msg_id, values, seq, counter):
 
     n = M.SIZES[msg_id]
     out = bytearray(frame.MAX_WIRE_AUTH)
-    struct.pack_into(M.FORMATS[msg_id], out, frame.PAYLOAD_AT, *values)
+    struct.pack_into((H.FORMATS.get(msg_id) or M.FORMATS[msg_id]), out, frame.PAYLOAD_AT, *values)
     struct.pack_into("<I", out, frame.PAYLOAD_AT + n, counter)
     flags = frame.FLAG_AUTH
     head = bytes((frame.VERSION << 4 | flags, msg_id, seq, n))
@@ -636,7 +637,7 @@ def host_paths(out, node):
     host = HostLink(node, _Listener(), pad, lambda n: bytes(n), 500)
     node.host = None  # timed by hand, not through the node's passes
     host._accept()
-    c = host.clients[0]
+    c = host.conns[0]
     sock = c.sock
 
     def reads(n, _):
@@ -661,7 +662,7 @@ def host_paths(out, node):
 
     out["master_host_auth"] = best(checks, 500)
     buf = bytearray(frame.MAX_WIRE)
-    w = frame.encode(M.STREAM, 7, bytes((0,)), 1, M.SCHEMAS[M.STREAM], buf, 0)
+    w = frame.encode(H.STREAM, 7, bytes((0,)), 1, M.SCHEMAS[H.STREAM], buf, 0)
     stream = bytes(buf[:w])
     feed = c.parser.feed
 

@@ -8,6 +8,7 @@ import time
 from collections import deque
 
 from common import auth, frame
+from common import host_messages as H
 from common import messages as M
 from ddr import protocol
 from ddr.errors import DdrError
@@ -21,8 +22,8 @@ def result_name(result):
     return protocol.RESULTS[result] if result < len(protocol.RESULTS) else "result %d" % result
 
 
-_HINTS = {M.AUTH: " (not authenticated: is this host's link key the robot's? `ddr provision` writes both)",
-          M.BUSY: " (another client controls the robot, or a request is still with the slave)"}
+_HINTS = {H.AUTH: " (not authenticated: is this host's link key the robot's? `ddr provision` writes both)",
+          H.BUSY: " (another client controls the robot, or a request is still with the slave)"}
 
 
 class Message:
@@ -67,13 +68,14 @@ class Peer:
         when sign, or by default when self.sign."""
         flags = frame.FLAG_ACK_REQ if ack else 0
         if not (self.sign if sign is None else sign):
-            return bytes(self.tx.encode(msg_id, values, flags))
+            struct.pack_into(protocol.FORMATS[msg_id], self.tx.payload, 0, *values)
+            return bytes(self.tx.finish(msg_id, flags))
         if self.pad is None or self.nonce is None:
             raise LinkError("cannot sign %s: %s" % (protocol.name(msg_id), "no link key" if self.pad is None else
                                                     "no HELLO from the robot yet"))
         n = M.SIZES[msg_id]
         out = self._auth_out
-        struct.pack_into(M.FORMATS[msg_id], out, frame.PAYLOAD_AT, *values)
+        struct.pack_into(protocol.FORMATS[msg_id], out, frame.PAYLOAD_AT, *values)
         self.counter += 1
         struct.pack_into("<I", out, frame.PAYLOAD_AT + n, self.counter)
         flags |= frame.FLAG_AUTH
@@ -92,8 +94,8 @@ class Peer:
         if self._last_seq is not None and seq != self._last_seq:
             self.seq_gap += (seq - self._last_seq - 1) & 0xFF
         self._last_seq = seq
-        msg = Message(msg_id, seq, flags, M.unpack(msg_id, body), self.clock())
-        if msg_id == M.HELLO:  # a new connection: its nonce, and counters begin again
+        msg = Message(msg_id, seq, flags, protocol.unpack(msg_id, body), self.clock())
+        if msg_id == H.HELLO:  # a new connection: its nonce, and counters begin again
             self.nonce = struct.pack("<II", msg.values[0], msg.values[1])
             self.counter = 0
         self.received += 1
@@ -277,7 +279,7 @@ class RobotLink(SerialLink):
         if key is not None:
             self.pad = auth.pads(key)
             self.sign = True
-        hello = self.wait_for(lambda m: m.msg_id == M.HELLO, hello_timeout_s, past=True, seen=0)
+        hello = self.wait_for(lambda m: m.msg_id == H.HELLO, hello_timeout_s, past=True, seen=0)
         if hello is None:
             self.close()
             raise LinkError("no HELLO from %s within %g s: is it the robot's host link (the master, port 2323)?"
@@ -325,7 +327,7 @@ class RobotLink(SerialLink):
         return self.command(M.SET_MODE, (M.DISARMED, 1))
 
     def stop(self):
-        return self.request(M.STOP, (0,))
+        return self.request(H.STOP, (0,))
 
     def estop(self):
         """Sent three times (a lost frame must not lose a stop), then acknowledged."""
@@ -334,10 +336,10 @@ class RobotLink(SerialLink):
         return self.request(M.ESTOP, (0,))
 
     def stream(self, rate_hz):
-        return self.request(M.STREAM, (rate_hz,))
+        return self.request(H.STREAM, (rate_hz,))
 
     def goto(self, x_m, y_m, heading_rad=None):
-        return self.command(M.GOTO, (_mm(x_m), _mm(y_m), 0 if heading_rad is None else round(heading_rad * 1000),
+        return self.command(H.GOTO, (_mm(x_m), _mm(y_m), 0 if heading_rad is None else round(heading_rad * 1000),
                                      0 if heading_rad is None else 1))
 
     def follow(self, points_m, kind="path"):
@@ -347,12 +349,12 @@ class RobotLink(SerialLink):
         pts = [(_mm(x), _mm(y)) for x, y in points_m]
         if not 1 <= len(pts) <= 100:
             raise LinkError("a path has 1 to 100 points (got %d)" % len(pts))
-        self.command(M.PATH_BEGIN, (len(pts), PATH_KINDS[kind]))
+        self.command(H.PATH_BEGIN, (len(pts), PATH_KINDS[kind]))
         for i in range(0, len(pts), 3):
             chunk = pts[i:i + 3]
             flat = [c for p in chunk for c in p] + [0] * (6 - 2 * len(chunk))
-            self.command(M.PATH_POINTS, (i, len(chunk), *flat))
-        return self.command(M.PATH_GO, (len(pts), path_crc(pts)))
+            self.command(H.PATH_POINTS, (i, len(chunk), *flat))
+        return self.command(H.PATH_GO, (len(pts), path_crc(pts)))
 
     def curve(self, kind, size_m, legs=1, corner_deg=90, rounded=True):
         if kind not in CURVE_KINDS:
@@ -360,7 +362,7 @@ class RobotLink(SerialLink):
         size = _mm(size_m)
         if not 1 <= size <= 65535 or not 0 <= legs <= 255 or not 0 <= corner_deg <= 255:
             raise LinkError("curve size 1 mm to 65.5 m, legs 0-255, corner 0-255 degrees")
-        return self.command(M.CURVE, (CURVE_KINDS[kind], legs, size, corner_deg, 1 if rounded else 0))
+        return self.command(H.CURVE, (CURVE_KINDS[kind], legs, size, corner_deg, 1 if rounded else 0))
 
     def get_gains(self, side):
         return self.ask(M.GET_GAINS, (side,), M.GAINS)

@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+from common import host_messages as H
 from common import messages as M
 from ddr.link import LinkError, RobotLink, load_key
 from master import node as mnode
@@ -30,9 +31,9 @@ def served(tmp_path_factory):
 
 
 def pose_when(link, pred, timeout_s):
-    msg = link.wait_for(lambda m: m.msg_id == M.POSE and pred(m.fields()), timeout_s)
+    msg = link.wait_for(lambda m: m.msg_id == H.POSE and pred(m.fields()), timeout_s)
     assert msg is not None, "no such telemetry within %g s (last: %s)" % (
-        timeout_s, link.latest.get(M.POSE) and link.latest[M.POSE].fields())
+        timeout_s, link.latest.get(H.POSE) and link.latest[H.POSE].fields())
     return msg.fields()
 
 
@@ -53,7 +54,7 @@ def test_a_host_drives_the_served_robot_over_tcp_and_losing_it_stops_the_robot(s
         pose_when(link, lambda f: f["mode"] == mnode.RUNNING, 5.0)
         end = pose_when(link, lambda f: f["mode"] == mnode.ARMED, 20.0)
         assert abs(end["x_mm"] - 400) < 15 and abs(end["y_mm"] - 300) < 15, end
-        assert link.latest[M.HOST_STATS].fields()["controlled"] == 1
+        assert link.latest[H.HOST_STATS].fields()["controlled"] == 1
         link.curve("circle", 0.5)
         pose_when(link, lambda f: f["mode"] == mnode.RUNNING and abs(f["w_l_crad_s"]) > 1000, 10.0)
     finally:

@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common import frame
+from common import host_messages as H
 from common import messages as M
 from ddr.faults import poisson_bound
 
@@ -174,21 +175,27 @@ def test_schema_bytes_differ_for_a_changed_layout():
 def test_the_boards_schema_bytes_match_the_layout_texts():
     from ddr import protocol
 
-    assert sorted(protocol.NAMES) == sorted(M.FORMATS)
-    for msg_id in M.FORMATS:
+    assert sorted(protocol.NAMES) == sorted(protocol.FORMATS)
+    assert not set(M.FORMATS) & set(H.FORMATS)  # each message belongs to one link's module
+    for msg_id in protocol.FORMATS:
         assert M.SCHEMAS[msg_id] == protocol.schema_byte(msg_id), protocol.name(msg_id)
-        assert len(protocol.fields(msg_id)) == len(M.FORMATS[msg_id]) - 1
+        assert len(protocol.fields(msg_id)) == len(protocol.FORMATS[msg_id]) - 1
 
 
 def test_the_boards_lookup_tables_follow_the_formats():
     # SIZES and SCHEMAS are bytes constants written out in messages.py: every id has its payload size and a
     # schema byte, and every other id is unknown (size 255, schema 0)
-    assert len(M.SIZES) == len(M.SCHEMAS) == 256
+    # schema byte, and every other id is unknown (size 255, schema 0); UART_SIZES knows only the UART link's
+    # messages (common.messages), so the host link's are unknown ids on the slave's line
+    from ddr import protocol
+
+    assert len(M.SIZES) == len(M.SCHEMAS) == len(M.UART_SIZES) == 256
     for msg_id in range(256):
-        if msg_id in M.FORMATS:
-            assert M.SIZES[msg_id] == struct.calcsize(M.FORMATS[msg_id]) <= frame.MAX_PAYLOAD, msg_id
+        if msg_id in protocol.FORMATS:
+            assert M.SIZES[msg_id] == struct.calcsize(protocol.FORMATS[msg_id]) <= frame.MAX_PAYLOAD, msg_id
         else:
             assert (M.SIZES[msg_id], M.SCHEMAS[msg_id]) == (255, 0), msg_id
+        assert M.UART_SIZES[msg_id] == (M.SIZES[msg_id] if msg_id in M.FORMATS else 255), msg_id
 
 
 class _ByteSource:

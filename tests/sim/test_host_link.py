@@ -4,6 +4,7 @@
 import pytest
 
 from common import auth
+from common import host_messages as H
 from common import messages as M
 from ddr.link import Peer, path_crc
 from master import node as mnode
@@ -66,7 +67,7 @@ def host(r):
 def test_hello_gives_a_fresh_nonce_per_connection_and_says_there_is_a_key(robot):
     r, lst = robot
     a, b = Client(r, lst), Client(r, lst)
-    ha, hb = a.of(M.HELLO)[0].fields(), b.of(M.HELLO)[0].fields()
+    ha, hb = a.of(H.HELLO)[0].fields(), b.of(H.HELLO)[0].fields()
     assert ha["has_key"] == 1 and ha["max_rate_hz"] == 20
     assert a.peer.nonce != b.peer.nonce
 
@@ -74,12 +75,12 @@ def test_hello_gives_a_fresh_nonce_per_connection_and_says_there_is_a_key(robot)
 def test_unauthenticated_frames_may_only_stop_or_read(robot):
     r, lst = robot
     c = Client(r, lst)
-    assert c.ack(M.SET_MODE, (M.ARMED, 0), sign=False) == M.AUTH
-    assert c.ack(M.GOTO, (500, 0, 0, 0), sign=False) == M.AUTH
-    assert c.ack(M.SET_GAINS, (2, 1, 1, 1), sign=False) == M.AUTH
+    assert c.ack(M.SET_MODE, (M.ARMED, 0), sign=False) == H.AUTH
+    assert c.ack(H.GOTO, (500, 0, 0, 0), sign=False) == H.AUTH
+    assert c.ack(M.SET_GAINS, (2, 1, 1, 1), sign=False) == H.AUTH
     assert r.node.mode == mnode.IDLE and host(r).no_auth == 3
-    assert c.ack(M.STREAM, (5,), sign=False) == M.OK  # reading is open to all
-    assert c.ack(M.STOP, (0,), sign=False) == M.OK
+    assert c.ack(H.STREAM, (5,), sign=False) == M.OK  # reading is open to all
+    assert c.ack(H.STOP, (0,), sign=False) == M.OK
     assert c.ack(M.ESTOP, (0,), sign=False) == M.OK
     r.run(0.2)
     assert r.node.mode == mnode.ESTOP and r.slave.node.mode == M.ESTOPPED
@@ -116,7 +117,7 @@ def test_each_forgery_is_refused_counted_and_leaves_the_next_good_frame_working(
         assert c.ack(M.HEARTBEAT, (0, 0, 0, 0)) == M.OK  # counter 1 accepted
         bad = forged(c, M.SET_MODE, (M.ARMED, 0), counter=1)
     elif case == "replay":  # an earlier frame's bytes again, after another frame went by
-        assert c.ack(M.STREAM, (0,)) == M.OK
+        assert c.ack(H.STREAM, (0,)) == M.OK
         first = c.peer.frame(M.SET_MODE, (M.DISARMED, 0), ack=True, sign=True)
         c.sock.send(first)
         r.run(0.1)
@@ -132,7 +133,7 @@ def test_each_forgery_is_refused_counted_and_leaves_the_next_good_frame_working(
     r.run(0.1)
     c.pump()
     acks = [m.values for m in list(c.peer.inbox)[seen - c.peer.received:] if m.msg_id == M.ACK]
-    assert acks and acks[-1][2] == M.AUTH
+    assert acks and acks[-1][2] == H.AUTH
     want = (before[0] + 1, before[1]) if case in ("bad_mac", "wrong_nonce") else (before[0], before[1] + 1)
     assert (h.bad_mac, h.stale) == want
     assert r.node.mode == mnode.IDLE  # nothing armed
@@ -146,8 +147,8 @@ def test_a_board_without_a_key_is_read_only_and_says_so():
     r = RobotSim(listener=lst, key=None)
     r.run(0.6)
     c = Client(r, lst)
-    assert c.of(M.HELLO)[0].fields()["has_key"] == 0
-    assert c.ack(M.SET_MODE, (M.ARMED, 0)) == M.AUTH
+    assert c.of(H.HELLO)[0].fields()["has_key"] == 0
+    assert c.ack(M.SET_MODE, (M.ARMED, 0)) == H.AUTH
     assert r.master.host.no_auth == 1 and r.node.mode == mnode.IDLE
     assert c.ack(M.ESTOP, (0,), sign=False) == M.OK
 
@@ -157,11 +158,11 @@ def test_one_controller_at_a_time_and_anyone_may_stop_it(robot):
     a, b = Client(r, lst), Client(r, lst)
     assert a.ack(M.SET_MODE, (M.ARMED, 0)) == M.OK
     r.run(0.2)
-    assert b.ack(M.GOTO, (500, 0, 0, 0)) == M.BUSY  # b holds the key too, but a has control
-    assert a.ack(M.GOTO, (500, 0, 0, 0)) == M.OK
+    assert b.ack(H.GOTO, (500, 0, 0, 0)) == H.BUSY  # b holds the key too, but a has control
+    assert a.ack(H.GOTO, (500, 0, 0, 0)) == M.OK
     a.heartbeats(0.4)
     assert r.node.mode == mnode.RUNNING
-    assert b.ack(M.STOP, (0,), sign=False) == M.OK
+    assert b.ack(H.STOP, (0,), sign=False) == M.OK
     assert r.node.mode == mnode.ARMED and r.node.goal is None
     third = lst.connect()
     r.run(0.3)
@@ -169,12 +170,12 @@ def test_one_controller_at_a_time_and_anyone_may_stop_it(robot):
 
 
 def upload(c, pts, kind=2, crc=None):
-    assert c.ack(M.PATH_BEGIN, (len(pts), kind)) == M.OK
+    assert c.ack(H.PATH_BEGIN, (len(pts), kind)) == M.OK
     for i in range(0, len(pts), 3):
         chunk = pts[i:i + 3]
         flat = [v for p in chunk for v in p] + [0] * (6 - 2 * len(chunk))
-        assert c.ack(M.PATH_POINTS, (i, len(chunk), *flat)) == M.OK
-    return c.ack(M.PATH_GO, (len(pts), path_crc(pts) if crc is None else crc))
+        assert c.ack(H.PATH_POINTS, (i, len(chunk), *flat)) == M.OK
+    return c.ack(H.PATH_GO, (len(pts), path_crc(pts) if crc is None else crc))
 
 
 def test_a_path_is_checked_before_it_moves_and_then_driven_to_its_end(robot):
@@ -185,10 +186,10 @@ def test_a_path_is_checked_before_it_moves_and_then_driven_to_its_end(robot):
     assert c.ack(M.SET_MODE, (M.ARMED, 0)) == M.OK
     r.run(0.2)
     assert upload(c, pts, crc=path_crc(pts) ^ 1) == M.BAD_ARG  # not what was sent: refused, nothing moves
-    assert c.ack(M.PATH_BEGIN, (4, 2)) == M.OK
-    assert c.ack(M.PATH_POINTS, (3, 1, 1, 1, 0, 0, 0, 0)) == M.BAD_ARG  # a chunk out of order
+    assert c.ack(H.PATH_BEGIN, (4, 2)) == M.OK
+    assert c.ack(H.PATH_POINTS, (3, 1, 1, 1, 0, 0, 0, 0)) == M.BAD_ARG  # a chunk out of order
     assert r.node.mode == mnode.ARMED
-    assert c.ack(M.STREAM, (10,)) == M.OK
+    assert c.ack(H.STREAM, (10,)) == M.OK
     assert upload(c, pts) == M.OK
     for _ in range(40):
         c.heartbeats(0.2)
@@ -196,25 +197,25 @@ def test_a_path_is_checked_before_it_moves_and_then_driven_to_its_end(robot):
             break
     assert r.node.goals_done == 1
     assert abs(r.x - 0.7) < 0.02 and abs(r.y - 0.3) < 0.02
-    poses = c.of(M.POSE)
+    poses = c.of(H.POSE)
     last = poses[-1].fields()
     assert abs(last["x_mm"] - 700) < 20 and last["mode"] == mnode.ARMED
-    stats = c.of(M.HOST_STATS)[-1].fields()
+    stats = c.of(H.HOST_STATS)[-1].fields()
     assert stats["clients"] == 1 and stats["controlled"] == 1 and stats["bad_mac"] == 0
 
 
 def test_streams_share_a_budget_and_arrive_at_their_rate(robot):
     r, lst = robot
     a, b = Client(r, lst), Client(r, lst)
-    assert a.ack(M.STREAM, (15,), sign=False) == M.OK
-    assert b.ack(M.STREAM, (10,), sign=False) == M.BAD_ARG  # 25 > MAX_RATE_HZ together
-    assert b.ack(M.STREAM, (5,), sign=False) == M.OK
+    assert a.ack(H.STREAM, (15,), sign=False) == M.OK
+    assert b.ack(H.STREAM, (10,), sign=False) == M.BAD_ARG  # 25 > MAX_RATE_HZ together
+    assert b.ack(H.STREAM, (5,), sign=False) == M.OK
     a.pump()
-    n0 = len(a.of(M.POSE)), len(b.of(M.POSE))
+    n0 = len(a.of(H.POSE)), len(b.of(H.POSE))
     r.run(2.0)
     a.pump()
     b.pump()
-    assert abs(len(a.of(M.POSE)) - n0[0] - 30) <= 2 and abs(len(b.of(M.POSE)) - n0[1] - 10) <= 2
+    assert abs(len(a.of(H.POSE)) - n0[0] - 30) <= 2 and abs(len(b.of(H.POSE)) - n0[1] - 10) <= 2
 
 
 def test_gains_and_configuration_are_relayed_to_the_slave_bit_exact(robot):
@@ -251,7 +252,7 @@ def start_circle(r, lst):
     c = Client(r, lst)
     assert c.ack(M.SET_MODE, (M.ARMED, 0)) == M.OK
     r.run(0.2)
-    assert c.ack(M.CURVE, (0, 1, 500, 0, 0)) == M.OK  # a circle of 0.5 m
+    assert c.ack(H.CURVE, (0, 1, 500, 0, 0)) == M.OK  # a circle of 0.5 m
     c.heartbeats(1.0)
     assert r.node.mode == mnode.RUNNING
     w = r.slave.true_speeds(r.slave.last_tick_us)
@@ -285,7 +286,7 @@ def test_a_client_that_reads_nothing_costs_the_robot_nothing():
     r = RobotSim(listener=lst, key=KEY)
     r.run(0.6)
     c = Client(r, lst)
-    c.sock.send(c.peer.frame(M.STREAM, (20,), ack=False, sign=False))
+    c.sock.send(c.peer.frame(H.STREAM, (20,), ack=False, sign=False))
     r.run(2.0)
     h = r.master.host
     assert h.dropped > 30 and r.node.mode == mnode.IDLE and r.master.node.overruns == 0
