@@ -143,8 +143,9 @@ def test_the_table_has_every_master_path_the_simulator_charges():
     from sim import master_sim
 
     ticks = {"master_tick_" + c for c in follow.FOLLOWERS}
-    charged = ({"master_pass_idle", "master_tick_idle", "rx_byte", "tx_ACK"} | ticks |
-               set(master_sim._RX_PATH.values()) | set(master_sim._TX_PATH.values()))
+    charged = ({"master_pass_idle", "master_tick_idle", "rx_byte", "tx_ACK", "master_oled_line", "master_oled_page",
+                "master_oled_i2c"} | ticks | set(master_sim._RX_PATH.values()) | set(master_sim._TX_PATH.values()) |
+               set(master_sim._HOST_PATHS))
     for end in ("central", "pessimistic"):
         costs = board_costs(end)
         assert charged <= set(costs), charged - set(costs)
@@ -152,7 +153,7 @@ def test_the_table_has_every_master_path_the_simulator_charges():
     assert ticks <= set(cpucal.FLOAT_PATHS)  # the position loop is float work: scaled by the float loops
     with open(COSTS_FILE) as f:
         detail = json.load(f)["detail_board_us"]["central"]
-    assert {k.rsplit("_", 1)[0] for k in detail} == ticks  # each controller timed on its drives
+    assert {k.rsplit("_", 1)[0] for k in detail if k.startswith("master_tick_")} == ticks  # each on its drives
 
 
 def test_the_calibration_scales_each_path_by_its_kind():
