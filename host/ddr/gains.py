@@ -102,18 +102,18 @@ def load_file(path, estimator=slave_config.DEFAULTS["estimator"], loop_hz=slave_
                 raise DdrError("gains file %s: side %s: %s %r and %s %r disagree (%s must be round(%s x 10^4) = %d)"
                                % (path, side, k, given[k], key, given[key], key, k, v))
         out[side] = e4
-    check(out, estimator, loop_hz, "gains file %s" % path)
+    check(out, estimator, loop_hz, "gains file %s" % path, "the default")
     return out
 
 
-def check(gains, estimator, loop_hz, what):
+def check(gains, estimator, loop_hz, what, whose="its"):
     """The firmware's rule for SET_GAINS (slave.config.check_gains on the integers it would store)."""
     for side in SIDES:
         try:
             slave_config.check_gains("gains_" + side, gains_from_e4(gains[side]), estimator, loop_hz)
         except ValueError as exc:
-            raise DdrError("%s: %s (the slave refuses it with its %s estimator at %d Hz; docs/anti-windup.md)" % (
-                what, exc, estimator, loop_hz)) from None
+            raise DdrError("%s: %s (the slave refuses it with %s %s estimator at %d Hz; docs/anti-windup.md)" % (
+                what, exc, whose, estimator, loop_hz)) from None
 
 
 def document(gains, source):
