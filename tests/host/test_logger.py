@@ -134,6 +134,7 @@ EXPECTED_HEADER = [
 
 def test_log_over_a_pty_exactly(robot, tmp_path):
     ep, link, path = robot
+    ep.advance(0.2)  # past the boot's ERROR (running on defaults): the log then holds telemetry rows only
     out = tmp_path / "log.csv"
     assert drive(ep, lambda: logger.run(path, str(out), duration_s=0.51, link=link, silence_s=60.0)) == 0
     lines = out.read_text().splitlines()
@@ -234,7 +235,9 @@ def test_a_lost_link_keeps_every_row_and_exits_with_one_line(robot, tmp_path):
     out = tmp_path / "log.csv"
 
     def cut(k):
-        if k == 30:  # 0.6 s of the slave's time in: the endpoint goes (an unplugged cable)
+        """Once the log holds 5 rows (an event, not a time), the endpoint goes (an unplugged cable)."""
+        text = out.read_text() if out.exists() else ""
+        if HEADER_ROW in text.splitlines() and len(data_rows(text)) >= 5:
             unplug(ep)
             return True
         return False
