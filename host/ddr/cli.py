@@ -547,6 +547,16 @@ def cmd_deploy(args):
     return 0
 
 
+def cmd_provision(args):
+    from ddr import provision
+
+    provision.check(args.ssid, args.key_file, args.force)  # (before asking for a password)
+    password = provision.read_password(args.password_file, args.open, args.ssid)
+    provision.provision(args.port, args.ssid, password, key_file=args.key_file, force=args.force,
+                        dry_run=args.dry_run)
+    return 0
+
+
 def cmd_bench(args):
     from ddr import bench
 
@@ -789,6 +799,28 @@ def build_parser():
     dp.add_argument("--settings", metavar="master.json", help="master: a settings file (master/config.py's keys) to "
                     "copy as :master.json, checked first as the board checks it")
     dp.set_defaults(func=cmd_deploy)
+
+    pv = sub.add_parser("provision", help="the master's Wi-Fi network and a fresh link key onto it over USB",
+                        description="Writes wifi.json (the network the master joins) and host.key (a fresh random "
+                        "32-byte link key) to the master's filesystem over USB with mpremote, reads both back by "
+                        "SHA-256, soft-resets it, and only then stores the key on this host, owner-only, where the "
+                        "host tools read it. The key never goes over Wi-Fi and never appears in a command line or in "
+                        "output. The board must be at its REPL: GPIO16 jumper fitted at reset (docs/pins.md).",
+                        epilog="Example: ddr provision --port /dev/ttyUSB0 --ssid workshop --password-file wifi.txt; "
+                        "a second robot: ... --key-file ~/.config/ddr/robot2.key")
+    pv.add_argument("--port", required=True, help="the master's serial port, e.g. /dev/ttyUSB0")
+    pv.add_argument("--ssid", required=True, help="the Wi-Fi network's name (1 to 32 bytes of UTF-8)")
+    pw = pv.add_mutually_exclusive_group()
+    pw.add_argument("--password-file", metavar="FILE", help="the WPA2 password on the file's first line (8 to 63 "
+                    "printable ASCII characters, or 64 hex digits); default: asked without echo at a terminal")
+    pw.add_argument("--open", action="store_true", help="an open network: no password")
+    pv.add_argument("--key-file", metavar="FILE", help="where this host keeps the key (default: $DDR_KEY_FILE, else "
+                    "~/.config/ddr/robot.key; written 0600, its folder made 0700)")
+    pv.add_argument("--force", action="store_true", help="replace an existing key file (the robot it was for can then "
+                    "no longer be driven from this host until provisioned again)")
+    pv.add_argument("--dry-run", action="store_true", help="check everything and print the mpremote commands only "
+                    "(the key's and the password's files as a placeholder folder)")
+    pv.set_defaults(func=cmd_provision)
 
     co = sub.add_parser("console", help="an interactive console for the slave: modes, speeds, gains, live telemetry",
                         description="Commands for every message the host sends the slave (arm, speed, duty, gains, "
