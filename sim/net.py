@@ -3,6 +3,7 @@
 # a count; write() takes what fits and says how much, or None). Two kinds: real localhost TCP (`ddr sim serve
 # --robot`: any program connects as to the robot), and in-memory pairs for deterministic tests.
 import errno
+import select
 import socket
 
 _NOSIGNAL = getattr(socket, "MSG_NOSIGNAL", 0)
@@ -48,6 +49,12 @@ class TcpListener:
         s.setblocking(False)
         self.sock = s
         self.port = s.getsockname()[1]
+        self._poll = select.poll()
+        self._poll.register(s, select.POLLIN)
+
+    def ready(self):
+        """Somebody waits to be accepted (the board asks its select.poll; so does this)."""
+        return bool(self._poll.poll(0))
 
     def accept(self):
         sock, addr = self.sock.accept()  # BlockingIOError (an OSError) when nobody waits, as lwIP's EAGAIN
@@ -131,6 +138,9 @@ class MemListener:
         c = MemConn(self.capacity)
         self.waiting.append(c)
         return c.client
+
+    def ready(self):
+        return bool(self.waiting)
 
     def accept(self):
         if not self.waiting:

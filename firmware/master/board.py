@@ -100,7 +100,27 @@ def wifi():
     s.bind(socket.getaddrinfo("0.0.0.0", port)[0][-1])
     s.listen(2)
     s.setblocking(False)
-    return s, pad
+    return _Listener(s), pad
+
+
+class _Listener:
+    """The listening socket as the host link asks it: ready() (select.poll's ipoll reuses its tuple: no heap, where
+    an accept() with nobody waiting would raise, and an exception takes heap), accept()."""
+
+    def __init__(self, sock):
+        import select
+
+        self.sock = sock
+        self._poll = select.poll()
+        self._poll.register(sock, select.POLLIN)
+
+    def ready(self):
+        for _ in self._poll.ipoll(0):
+            return True
+        return False
+
+    def accept(self):
+        return self.sock.accept()
 
 
 def _collect():

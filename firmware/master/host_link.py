@@ -70,7 +70,7 @@ class _Client:
 
 class HostLink:
     def __init__(self, node, listener, key_pad, urandom, timeout_ms=500, collect=None):
-        """listener: a non-blocking listening socket (accept() raises OSError when nobody waits); key_pad:
+        """listener: a non-blocking listening socket (ready(): somebody waits; accept() as a socket's); key_pad:
         auth.pads(key) or None (no key: the link is read-only); urandom(n): n random bytes (the nonces);
         collect(): called after a poll that checked a MAC (the board collects its garbage there)."""
         self.collect = collect
@@ -83,6 +83,7 @@ class HostLink:
         self.conns = []  # type: list
         self.clients = 0  # len(conns), for the OLED
         self.controller = None
+        self.controlled = False  # (for the OLED: controller is not None)
         self._buf = bytearray(_RX_CHUNK)
         now = self.clock.ticks_ms()
         self._read_ms = now
@@ -93,7 +94,7 @@ class HostLink:
         self._relay_id = 0
         self._relay_seq = 0
         self._disarm_when_still = False
-        self._path = array("i", bytes(8 * paths.MAX_POINTS))  # an uploaded path: x, y in mm, interleaved
+        self._path = None  # an uploaded path: x, y in mm, interleaved (made by PATH_BEGIN, dropped by PATH_GO)
         self._path_n = 0
         self._path_got = 0
         self._path_kind = 0
@@ -109,10 +110,6 @@ class HostLink:
         self.checked = 0  # authenticated frames checked (each an HMAC)
         self.sent = 0
         self.planned = 0  # goals built (a path's planning is the dearest thing a command does)
-
-    @property
-    def controlled(self):
-        return self.controller is not None
 
     # the main loop's calls ------------------------------------------------------------------------------------
 
@@ -192,9 +189,11 @@ class HostLink:
     # connections ----------------------------------------------------------------------------------------------
 
     def _accept(self):
+        if not self.listener.ready():  # (asked first: accept() with nobody waiting raises, and an exception allocates)
+            return
         try:
             got = self.listener.accept()
-        except OSError:  # nobody waiting
+        except OSError:  # gone again
             return
         sock = got[0]
         if len(self.conns) >= MAX_CLIENTS:
@@ -235,6 +234,7 @@ class HostLink:
     def _release(self):
         """The controller is gone: stop, then disarm once the wheels are still. Nothing resumes."""
         self.controller = None
+        self.controlled = False
         self.lost_controller += 1
         node = self.node
         if node.mode == 3 or node.mode == 2:  # RUNNING, ARMED
@@ -324,6 +324,7 @@ class HostLink:
             authed = True
             if self.controller is None:
                 self.controller = c
+                self.controlled = True
             if self.controller is c:
                 c.last_auth_ms = self.clock.ticks_ms()
         # anyone, authenticated or not: stop, read, choose a stream
@@ -352,6 +353,8 @@ class HostLink:
         if msg_id == H.PATH_BEGIN:
             if not 1 <= v[0] <= paths.MAX_POINTS or v[1] > PATH_ROUND:
                 return M.BAD_ARG
+            self._path = None  # (first: the old one's RAM back before the new one's is taken)
+            self._path = array("i", bytes(8 * v[0]))
             self._path_n = v[0]
             self._path_kind = v[1]
             self._path_got = 0
@@ -414,6 +417,8 @@ class HostLink:
         if index != self._path_got or not 1 <= k <= 3 or index + k > self._path_n:
             return M.BAD_ARG
         a = self._path
+        if a is None:
+            return M.BAD_ARG
         for j in range(k):
             a[2 * (index + j)] = v[2 + 2 * j]
             a[2 * (index + j) + 1] = v[3 + 2 * j]
@@ -422,9 +427,10 @@ class HostLink:
 
     def _path_go(self, count, crc):
         n = self._path_n
-        if count != n or self._path_got != n or frame.crc16(bytes(memoryview(self._path)[:2 * n])) != crc:
-            return M.BAD_ARG
         a = self._path
+        if a is None or count != n or self._path_got != n or frame.crc16(bytes(a)) != crc:
+            return M.BAD_ARG
+        self._path = None  # its points are in the lists below: the goal is built from those
         xs = [a[2 * i] * 0.001 for i in range(n)]
         ys = [a[2 * i + 1] * 0.001 for i in range(n)]
         p = self.node.planner

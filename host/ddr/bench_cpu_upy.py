@@ -604,6 +604,9 @@ class _Listener:
     def __init__(self):
         self.waiting = [(_Sock(), None)]
 
+    def ready(self):
+        return len(self.waiting) > 0
+
     def accept(self):
         if not self.waiting:
             raise OSError(11)
@@ -727,10 +730,12 @@ class _OledNode:
 
 
 def oled_paths(out, detail):
-    """master_oled_line: one line of the OLED status page composed and all 16 of its characters drawn (every cell
-    changed: the text it is compared with is cleared first, that clearing timed apart and taken out), the dearest of
-    the 8 lines (each in detail); master_oled_page: the Python side of one page sent, I2cPages.show on a bus of
-    Python stubs (the wire, and SoftI2C's C, are master_oled_i2c: ddr.cpucal.OLED_PAGE_I2C_US)."""
+    """master_oled_line: the OLED status page's dearest LINE unit, one half line (h 0..15: row h // 2, columns
+    8 * (h % 2) ..) composed and all 8 of its cells drawn (every cell changed: the text they are compared with is
+    cleared first, that clearing timed apart and taken out), each of the 16 in detail (master_oled_line_<h>; the
+    right halves of rows 1 and 7 only draw: their line is composed with the left half); master_oled_page: the Python
+    side of one half page sent, I2cPages.show on a bus of Python stubs (the wire, and SoftI2C's C, are
+    master_oled_i2c: ddr.cpucal.OLED_PAGE_I2C_US)."""
     from master import goal as mgoal
     from master import oled
     from sim import oled_display as D
@@ -742,26 +747,26 @@ def oled_paths(out, detail):
     node = _OledNode(mgoal.Goal("zigzag", [0, 1, 2, 3, 4, 5]))
     node.goal.i = 3
     text = memoryview(page.text)
-    blank = bytes(16)
-    compose = page._compose
+    blank = bytes(8)
+    unit = page._line
     per = []
-    for row in range(oled.ROWS):
-        cells = text[16 * row:16 * row + 16]
+    for h in range(oled.HALVES):  # in order: a right half of rows 1 and 7 draws the line its left half composed
+        cells = text[8 * h:8 * h + 8]
 
         def cleared(n, _):
             for _ in range(n):
                 cells[:] = blank
 
-        def line(n, _):
+        def half(n, _):
             for _ in range(n):
                 cells[:] = blank
-                compose(node, row)
+                unit(node, h)
 
-        t_line, t_clear = best_pair(line, cleared, 400)
-        detail["master_oled_line_%d" % row] = t_line - t_clear
-        per.append(t_line - t_clear)
+        t_half, t_clear = best_pair(half, cleared, 400)
+        detail["master_oled_line_%d" % h] = t_half - t_clear
+        per.append(t_half - t_clear)
     out["master_oled_line"] = max(per)
-    out["master_oled_page"] = call_cost(pages.show, (3,))
+    out["master_oled_page"] = call_cost(pages.show, (7,))
 
 
 def best_pair(f, g, n):

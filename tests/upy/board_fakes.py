@@ -61,3 +61,50 @@ class PWM:
 
 def port():
     return array("i", [0])
+
+
+class Socket:
+    """A client's connection as lwIP hands it to the board, non-blocking: readinto() gives what feed() queued (None
+    when nothing), write() takes everything and keeps a count. On the board the socket object is the firmware's
+    (counted); its buffers are the SDK's (not the GC heap)."""
+
+    def __init__(self):
+        self.inbox = None
+        self.written = 0
+
+    def setblocking(self, flag):
+        pass
+
+    def feed(self, data):
+        self.inbox = data
+
+    def readinto(self, buf):
+        d = self.inbox
+        if d is None:
+            return None
+        self.inbox = None
+        for i in range(len(d)):
+            buf[i] = d[i]
+        return len(d)
+
+    def write(self, data):
+        self.written += len(data)
+        return len(data)
+
+    def close(self):
+        pass
+
+
+class Listener:
+    """A listening socket with `conns` waiting to be accepted (accept() raises OSError, EAGAIN, when none)."""
+
+    def __init__(self, conns):
+        self.waiting = list(conns)
+
+    def ready(self):
+        return len(self.waiting) > 0
+
+    def accept(self):
+        if not self.waiting:
+            raise OSError(11)
+        return self.waiting.pop(), None
