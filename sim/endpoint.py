@@ -214,6 +214,7 @@ class TcpSlaveEndpoint:
                 self.conn = self.listener.accept()[0]
             except OSError:
                 return 0
+            self.conn.setblocking(False)  # (an accepted socket starts blocking)
         n = self.conn.readinto(self._buf)
         if n == 0:
             self.conn.close()

@@ -279,9 +279,6 @@ def test_the_cli_refuses_a_missing_folder_before_opening_the_port(tmp_path, caps
         tmp_path / "no" / "x.csv", tmp_path / "no")
 
 
-@pytest.mark.xfail(strict=True, raises=RuntimeError, reason="sim.endpoint.TcpSlaveEndpoint reads its accepted "
-                   "socket blocking (accept() on Linux returns a blocking socket): a client that only listens stalls "
-                   "the simulated slave; remove this mark once pump() sets the connection non-blocking")
 def test_log_over_localhost_tcp(tmp_path):
     """The same log through `ddr sim serve --tcp`'s endpoint: a socket:// URL instead of the pty."""
     ep = PtyEndpoint(SlaveSim(link=True, store_path=str(tmp_path / "slave.json"), noise_rad_s=0.0), tcp_port=0)
