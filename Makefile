@@ -35,7 +35,7 @@ test-upy: setup
 
 sim: setup
 	@mkdir -p $(OUT)
-	$(BIN)/ddr sim demo --out $(OUT)
+	$(BIN)/ddr sim demo --out-dir $(OUT)
 
 bench: setup
 	$(BIN)/ddr bench

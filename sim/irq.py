@@ -23,6 +23,10 @@ DEFAULT_IRQ = {
 
 
 _VECTOR_MIN = 96
+# A background GC at least this many pauses apart: closer, the pauses take over half the CPU and the simulated main
+# loop crawls a few us per pause (at 1.001 ms, 0.1 s simulated had not finished after 30 s of CPU); a board that collects
+# that often does not drive anyway.
+GC_INTERVAL_MIN_PAUSES = 2.0
 
 
 class IrqService:
@@ -41,8 +45,9 @@ class IrqService:
         self._gc_phase = p["gc_phase_us"]
         if self.depth < 1 or self.service <= 0 or self.read_delay < 0:
             raise ValueError("IRQ model needs queue_depth >= 1, service_us > 0 and read_delay_us >= 0")
-        if self.gc_interval and not 0 < self.gc_pause < self.gc_interval:
-            raise ValueError("IRQ model needs 0 < gc_pause_us < gc_interval_us")
+        if self.gc_interval and not 0 < self.gc_pause * GC_INTERVAL_MIN_PAUSES <= self.gc_interval:
+            raise ValueError("IRQ model needs gc_pause_us > 0 and gc_interval_us at least %g times gc_pause_us"
+                             % GC_INTERVAL_MIN_PAUSES)
         self.read_offset = p["read_offset_us"]
         self.set_service(self.service)
         self._next_gc = p["gc_phase_us"] if self.gc_interval > 0 else float("inf")

@@ -24,6 +24,35 @@ DEFAULT_MOTOR = {
 }
 
 
+# Sane ranges of a motor model (low, high, unit), checked by the simulator here and by ddr.models for every model file
+# (sysid's output, tune's and the simulator's input). A gear motor on this robot reaches at most the 327 rad/s that
+# SET_SPEED's int16 crad/s carries (the simulator also draws every encoder edge: a 1e9 rad/s bound needed 24 GB);
+# K is what full duty gives, so at most 1 rad/s per duty (1023 rad/s unclipped) and at least 1e-4 (0.1 rad/s: a
+# motor that does not turn); tau from a 1 ms coreless motor to a 10 s flywheel; wn, zeta for order 2 likewise.
+MODEL_LIMITS = {
+    "K": (1e-4, 1.0, "rad/s per duty"),
+    "tau_s": (1e-3, 10.0, "s"),
+    "omega_max_rad_s": (0.1, 327.0, "rad/s"),
+    "deadzone_duty": (0.0, 1022.0, "duty"),
+    "zeta": (0.05, 10.0, ""),
+    "wn": (0.1, 1000.0, "rad/s"),
+}
+
+
+def limits_error(params):
+    """The first parameter of a motor model outside MODEL_LIMITS, as a phrase with its range and unit; None if sane.
+    zeta and wn are checked for order 2 only (order 1 does not use them)."""
+    keys = ("K", "tau_s", "omega_max_rad_s", "deadzone_duty") + (("zeta", "wn") if params.get("order") == 2 else ())
+    for k in keys:
+        if k not in params:
+            continue
+        low, high, unit = MODEL_LIMITS[k]
+        v = params[k]
+        if not low <= v <= high:  # (NaN fails this too)
+            return "%s %g is outside %g to %g%s" % (k, v, low, high, " " + unit if unit else "")
+    return None
+
+
 def input_block(duty, deadzone):
     u = min(MAX_DUTY, max(-MAX_DUTY, duty))
     if u > deadzone:
@@ -46,8 +75,10 @@ class MotorPlant:
         self.wn = float(params.get("wn", DEFAULT_MOTOR["wn"]))
         self.deadzone = float(params["deadzone_duty"])
         self.omega_max = float(params["omega_max_rad_s"])
-        if self.K <= 0 or self.tau <= 0 or self.omega_max <= 0 or self.deadzone < 0 or self.wn <= 0 or self.zeta <= 0:
-            raise ValueError("motor model needs K, tau_s, wn, zeta, omega_max_rad_s > 0 and deadzone_duty >= 0")
+        bad = limits_error({"order": self.order, "K": self.K, "tau_s": self.tau, "omega_max_rad_s": self.omega_max,
+                            "deadzone_duty": self.deadzone, "zeta": self.zeta, "wn": self.wn})
+        if bad:
+            raise ValueError("motor model: " + bad)
         self.coupling = coupling  # fraction of the other wheel's dead-zoned duty that reaches this one
         self.noise = noise_rad_s  # process noise, rad/s (std) added to the linear state at every segment
         self.rng = rng if rng is not None else np.random.default_rng(0)

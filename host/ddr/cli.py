@@ -31,6 +31,17 @@ SEED = _number(int, 0)
 COUNT = _number(int, 1)
 
 
+class _Renamed(argparse._StoreAction):
+    """A value option whose first spelling is its name; the others are old spellings that still work for one release
+    and say so on stderr."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if option_string is not None and option_string != self.option_strings[0]:
+            sys.stderr.write("ddr: %s is now %s (the old spelling goes in the next release)\n" % (
+                option_string, self.option_strings[0]))
+        setattr(namespace, self.dest, values)
+
+
 def _plot(fn, *args):
     """Run a plotting call; an unwritable path or an unknown image type is a user error, not a traceback."""
     try:
@@ -39,9 +50,19 @@ def _plot(fn, *args):
         raise DdrError("cannot write the plot: %s" % exc) from None
 
 
-def _progress(done, total):
-    sys.stderr.write("\r%d/%d" % (done, total) + ("\n" if done == total else ""))
-    sys.stderr.flush()
+_reporter = None
+
+
+def _progress(done, total, what=None):
+    """Progress of long work on stderr: a bar on a terminal, one plain line a step otherwise (ddr.progress)."""
+    global _reporter
+    from ddr.progress import Reporter
+
+    if _reporter is None:
+        _reporter = Reporter()
+    _reporter(done, total, what)
+    if done >= total:
+        _reporter = None
 
 
 def _fmt(v):
@@ -174,51 +195,26 @@ def _robot_run(args, awc, controller):
                         cpu_factor=args.cpu_factor)
 
 
-def _check_outputs(args):
-    """Refuse unwritable output paths before the run, so a failure never leaves half the outputs behind."""
-    import os
+def _check_outputs(args, files=(("--csv", "csv"),), plots=(("--plot", "plot"),)):
+    """Refuse unwritable output paths before any work (ddr.outputs.check): files and plots are (flag, attribute of
+    args) pairs; a plot's format comes from its suffix."""
+    from ddr import outputs
 
-    for path in (getattr(args, "csv", None), getattr(args, "plot", None)):
-        if path:
-            folder = os.path.dirname(os.path.abspath(path))
-            if not os.path.isdir(folder):
-                raise DdrError("cannot write %s: no folder %s" % (path, folder))
-            if os.path.isdir(path):
-                raise DdrError("cannot write %s: it is a folder" % path)
-    plot = getattr(args, "plot", None)
-    if plot:
-        from ddr import plot as plot_mod
-
-        kinds = plot_mod.image_types()
-        ext = os.path.splitext(plot)[1].lower().lstrip(".")
-        if ext not in kinds:
-            raise DdrError("cannot write the plot %s: the file name must end in one of .%s" % (
-                plot, ", .".join(sorted(kinds))))
+    outputs.check([(flag, getattr(args, attr, None)) for flag, attr in files],
+                  [(flag, getattr(args, attr, None)) for flag, attr in plots])
 
 
-def _write_outputs(args, trace, plot_fn, plot_args):
-    """The plot, then the CSV. If either fails, what this call wrote goes again (a file that was there before and
-    that this call never opened is left alone)."""
-    import os
+def _write_outputs(pairs):
+    """pairs: (path or None, write(path)); every one asked for is written, or (on any failure) none is: each goes to
+    a temporary file first and is renamed into place when all are written (ddr.outputs.write_all)."""
+    from ddr import outputs
 
-    written = []
-    try:
-        if args.plot:
-            _plot(plot_fn, *plot_args)
-            written.append(args.plot)
-        if args.csv:
-            written.append(args.csv)  # opened for writing from here on: a failure leaves a partial file
-            try:
-                trace.write_csv(args.csv)
-            except OSError as exc:
-                raise DdrError("cannot write %s: %s" % (args.csv, exc.strerror)) from None
-    except BaseException:
-        for path in written:
-            try:
-                os.remove(path)
-            except OSError:
-                pass
-        raise
+    outputs.write_all([(path, write) for path, write in pairs if path])
+
+
+def _trace_and_plot(args, trace, plot_to):
+    """sim run's outputs: the plot (plot_to(path)) and the trace CSV, all or none."""
+    _write_outputs([(args.plot, plot_to), (args.csv, trace.write_csv)])
 
 
 def _reached(*results):
@@ -244,8 +240,9 @@ def cmd_sim_run(args):
         result, trace, ref = _robot_run(args, args.awc, args.controller)
         from ddr import plot
 
-        _write_outputs(args, trace, plot.tracking_comparison, ([(args.awc, result, trace, ref)], args.plot,
-                       "%s, %s, anti-windup %s" % (args.scenario, result["controller"], args.awc)))
+        _trace_and_plot(args, trace, lambda path: plot.tracking_comparison(
+            [(args.awc, result, trace, ref)], path, "%s, %s, anti-windup %s" % (args.scenario, result["controller"],
+                                                                               args.awc)))
         if args.json:
             print(to_json(result))
         else:
@@ -255,16 +252,20 @@ def cmd_sim_run(args):
         raise DdrError("--%s is for the robot scenarios (%s)" % (robot_only[0].replace("_", "-"),
                                                                  ", ".join(robotrun.SCENARIOS)))
     motors = models.load_model(args.model) if args.model else None
+    if args.target is not None:
+        simrun.check_target(args.scenario, args.target, motors)
     cfg = _sim_config(args, models.load_gains(args.gains) if args.gains else None)
     result, trace = simrun.run(args.scenario, args.awc, args.target, args.seed, cfg, motors, cpu=args.cpu,
                                cpu_factor=args.cpu_factor)
     from ddr import plot
 
-    _write_outputs(args, trace, plot.velocity_comparison, ([(args.awc, result, trace)], args.plot, args.scenario))
+    _trace_and_plot(args, trace, lambda path: plot.velocity_comparison([(args.awc, result, trace)], path,
+                                                                       args.scenario))
     if args.json:
         print(to_json(result))
     else:
-        print_table([result], ["scenario", "awc", "overshoot_percent", "settling_s", "iae", "saturated_fraction",
+        peak = "undershoot_percent" if args.scenario == "windup" else "overshoot_percent"
+        print_table([result], ["scenario", "awc", "target_rad_s", peak, "settling_s", "iae", "saturated_fraction",
                                "counts_lost"])
     return 0
 
@@ -293,12 +294,10 @@ def cmd_sim_demo(args):
 
     from ddr import plot, robotrun
 
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise DdrError("--out %s is a file, not a folder" % args.out)
-    try:
-        os.makedirs(args.out, exist_ok=True)
-    except OSError as exc:
-        raise DdrError("cannot make the folder %s: %s" % (args.out, exc.strerror)) from None
+    from ddr import outputs
+
+    outputs.check(folders=[("--out-dir", args.out_dir)])
+    outputs.make_folder("--out-dir", args.out_dir)  # before the runs: a folder that cannot be made fails at once
     runs = []
     rows = []
     for awc in AWC_CHOICES:
@@ -307,13 +306,18 @@ def cmd_sim_demo(args):
         runs.append((awc, result, trace, ref))
         rows.append(result)
         _progress(len(rows), len(AWC_CHOICES))
-    png = os.path.join(args.out, "zigzag.png")
-    _plot(plot.tracking_comparison, runs, png, "zig-zag, %g-degree corners: no anti-windup, clamping, static AWC" % (
-        args.corner_deg))
-    with open(os.path.join(args.out, "zigzag.json"), "w") as f:
-        f.write(to_json(rows) + "\n")
+    png = os.path.join(args.out_dir, "zigzag.png")
+    doc = os.path.join(args.out_dir, "zigzag.json")
+
+    def write_doc(path):
+        with open(path, "w") as f:
+            f.write(to_json(rows) + "\n")
+
+    _write_outputs([(png, lambda path: plot.tracking_comparison(
+        runs, path, "zig-zag, %g-degree corners: no anti-windup, clamping, static AWC" % args.corner_deg)),
+        (doc, write_doc)])
     print_table(rows, ROBOT_COLUMNS)
-    print("wrote %s and %s" % (png, os.path.join(args.out, "zigzag.json")))
+    print("wrote %s and %s" % (png, doc))
     return 0
 
 
@@ -325,8 +329,14 @@ def cmd_sim_encoders(args):
         raise DdrError("--rated must be at most 100 rad/s (what SET_SPEED accepts)")
     if args.duration > 60.0:
         raise DdrError("--duration must be at most 60 s a row")
-    if irq and args.gc_interval_ms <= 1.0:
-        raise DdrError("--gc-interval-ms must be more than the 1 ms a GC pause lasts")
+    if irq:
+        from sim.irq import DEFAULT_IRQ, GC_INTERVAL_MIN_PAUSES
+
+        least_ms = GC_INTERVAL_MIN_PAUSES * DEFAULT_IRQ["gc_pause_us"] / 1000.0
+        if args.gc_interval_ms < least_ms:
+            raise DdrError("--gc-interval-ms %g: a GC pause lasts %g ms, so pauses at least %g ms apart (0: none); "
+                           "closer, the GC takes over half the CPU" % (args.gc_interval_ms,
+                                                                      DEFAULT_IRQ["gc_pause_us"] / 1000.0, least_ms))
     rows = encbudget.table(duration_s=args.duration, irq=irq, hint=not args.no_hint, progress=_progress)
     if args.rated is None:
         from slave import node
@@ -336,8 +346,10 @@ def cmd_sim_encoders(args):
     if args.json:
         print(to_json({"rows": rows, "rated_rad_s": args.rated, "default_mode": best}))
     else:
-        print_table(rows, ["mode", "speed_rad_s", "starved", "counts_lost", "ideal_counts", "irq_dropped",
+        print_table(rows, ["mode", "speed_rad_s", "starved", "count_error", "ideal_counts", "irq_dropped",
                            "missed_transitions", "queue_max", "callbacks_cpu_percent"])
+        print("count_error: |ideal - decoded| counts; an edge counted the wrong way is off by 2, so it can exceed "
+              "ideal_counts")
         print("finest mode with no loss up to 1.1 x %g rad/s and the CPU budget held at it (pessimistic costs): %s"
               % (args.rated, "x%d" % best if best else "none"))
     return 0
@@ -374,16 +386,18 @@ def cmd_sysid(args):
     from ddr import hwmodel, models, sysid
 
     sides = ("l", "r") if args.side == "both" else (args.side,)
-    result = sysid.identify(args.files, sides, args.order, args.window, args.cpr)
+    if args.out and len(sides) < 2:
+        raise DdrError("--out needs both sides (--side both): a model file holds l and r")
+    _check_outputs(args, files=(("--out", "out"),))
+    result = sysid.identify(args.files, sides, args.order, args.window, args.cpr, progress=_progress)
     doc = sysid.model_json(result)
-    if args.out:
-        if len(sides) < 2:
-            raise DdrError("--out needs both sides (--side both): a model file holds l and r")
-        models.save_json(args.out, doc)
-    if args.plot:
+
+    def plot_to(path):
         from ddr import plot
 
-        _plot(plot.sysid_report, result, args.plot, hwmodel.simulate)
+        plot.sysid_report(result, path, hwmodel.simulate)
+
+    _write_outputs([(args.out, lambda tmp: models.write_json(tmp, doc)), (args.plot, plot_to)])
     if args.json:
         out = {"model": doc, "sides": {}}
         for side, res in result["sides"].items():
@@ -418,30 +432,33 @@ def cmd_tune(args):
     motors = models.load_model(args.model)
     if (args.zeta is not None or args.wn is not None) and (args.settling is not None or args.overshoot is not None):
         raise DdrError("give either --zeta/--wn or --settling/--overshoot, not both")
+    _check_outputs(args, files=(("--out", "out"),))
     kw = {"do_optimize": args.optimize, "settling": args.settling, "overshoot": args.overshoot}
     if args.zeta is not None:
         kw["zeta"] = args.zeta
     if args.wn is not None:
         kw["wn"] = args.wn
-    gains = tune.tune(motors, **kw)
+    gains = tune.tune(motors, progress=_progress if args.optimize else None, **kw)
     gains["model"] = args.model
-    if args.out:
-        models.save_json(args.out, gains)
-    if args.plot:
+
+    def plot_to(path):
         import numpy as np
 
         from ddr import plot
         from slave.pi import AWC_CLAMP, AWC_NONE, AWC_STATIC
 
-        m = motors["l"]
-        g = gains["l"]
-        sim = tune.LoopSim(m)
-        target = 0.9 * m["omega_max_rad_s"]
-        curves = []
-        for label, awc in (("none", AWC_NONE), ("clamp", AWC_CLAMP), ("static", AWC_STATIC)):
-            t, w, u = sim.run(g["kp"], g["ki"], awc, g["awc_gain"], lambda s: target, 1.2)
-            curves.append((label, t, w, u, np.full(t.size, target)))
-        _plot(plot.tune_report, curves, args.plot, "tuned gains on the model, left wheel: step to 0.9 x bound")
+        sides = {}
+        for side in ("l", "r"):
+            m, g = motors[side], gains[side]
+            sim = tune.LoopSim(m)
+            target = 0.9 * m["omega_max_rad_s"]
+            sides[side] = []
+            for label, awc in (("none", AWC_NONE), ("clamp", AWC_CLAMP), ("static", AWC_STATIC)):
+                t, w, u = sim.run(g["kp"], g["ki"], awc, g["awc_gain"], lambda s: target, 1.2)
+                sides[side].append((label, t, w, u, np.full(t.size, target)))
+        plot.tune_report(sides, path, "tuned gains on the model: a step to 0.9 x each wheel's bound")
+
+    _write_outputs([(args.out, lambda tmp: models.write_json(tmp, gains)), (args.plot, plot_to)])
     if args.json:
         print(to_json(gains))
         return 0
@@ -461,18 +478,38 @@ def cmd_tune(args):
     return 0
 
 
+FAULT_INVARIANTS = (  # (figure, what must hold, the check on the result)
+    ("crashes", "0: no firmware exception", lambda r: r["crashes"] == 0),
+    ("corrupt_accepted", "<= corrupt_accept_bound (CRC-16 odds, p < 1e-3)",
+     lambda r: r["corrupt_accepted"] <= r["corrupt_accept_bound"]),
+    ("estopped", "yes: the ESTOP was obeyed", lambda r: r["estopped"]),
+    ("nonzero_duty_after_estop", "0 ticks with a motor driven", lambda r: r["nonzero_duty_after_estop"] == 0),
+)
+
+
 def cmd_sim_faults(args):
     from ddr import faults
 
     result = faults.run(args.seed, progress=_progress)
+    checks = [(name, rule, bool(ok(result))) for name, rule, ok in FAULT_INVARIANTS]
+    passed = all(ok for _, _, ok in checks)
     if args.json:
-        print(to_json(result))
-    else:
-        for k, v in result.items():
-            print("%-28s %s" % (k, _fmt(v) if not isinstance(v, dict) else v))
-    ok = (result["crashes"] == 0 and result["corrupt_accepted"] <= result["corrupt_accept_bound"]
-          and result["nonzero_duty_after_estop"] == 0 and result["estopped"])
-    return 0 if ok else 1
+        print(to_json(dict(result, invariants={name: ok for name, _, ok in checks}, verdict="PASS" if passed
+                           else "FAIL")))
+        return 0 if passed else 1
+    rows = []
+    for k, v in result.items():
+        for name, value in (v.items() if isinstance(v, dict) else [(None, v)]):
+            key = k if name is None else "%s.%s" % (k, name)
+            value = ("yes" if value else "no") if isinstance(value, bool) else value
+            rows.append({"figure": key, "value": value, "must be": "", "verdict": ""})
+    by_name = {r["figure"]: r for r in rows}
+    for name, rule, ok in checks:
+        by_name[name]["must be"] = rule
+        by_name[name]["verdict"] = "PASS" if ok else "FAIL"
+    print_table(rows, ["figure", "value", "must be", "verdict"])
+    print("%s: %d of %d invariants hold" % ("PASS" if passed else "FAIL", sum(ok for _, _, ok in checks), len(checks)))
+    return 0 if passed else 1
 
 
 def cmd_sim_serve(args):
@@ -576,12 +613,28 @@ def cmd_bench(args):
                     ["path", "unix_us", "central_us", "pessimistic_us"])
         return 0
     result = bench.run_all(progress=_progress)
+    machine = _this_machine()
     if args.json:
-        print(to_json(result))
+        print(to_json(dict(result, measured_on=machine, measured_here=sorted(k for k in result if k in MACHINE_FIGURES))))
     else:
+        print("figures marked * are timed on this machine (%s), not on the ESP8266; the rest are the board's, from "
+              "its CPU calibration (sim/cpu_costs.json) and image" % machine)
         for k, v in result.items():
-            print("%-32s %s" % (k, _fmt(v)))
+            print("%-42s %s%s" % (k, _fmt(v), "  *" if k in MACHINE_FIGURES else ""))
     return 0
+
+
+# bench figures that are wall-clock timings on the host running ddr bench (the rest are the board's, or ratios)
+MACHINE_FIGURES = frozenset(("sim_realtime_factor", "robot_sim_realtime_factor", "sim_irq_edges_per_s",
+                             "encoder_handler_ns", "empty_call_ns", "codec_us_per_frame_upy"))
+
+
+def _this_machine():
+    import os
+    import platform
+
+    return "%s %s, %d CPUs, Python %s" % (platform.system(), platform.machine(), os.cpu_count() or 1,
+                                         platform.python_version())
 
 
 def cmd_console(args):
@@ -602,7 +655,8 @@ def _bench_profile_args(p):
     """The bench profiles' flags (ddr.experiments), shared by ddr bench-motor and ddr sim bench-motor."""
     p.add_argument("experiment", choices=("step", "staircase", "prbs"), help="step: 0, +u, 0, -u, 0 per amplitude; "
                    "staircase: 0 to +max to -max and back; prbs: pseudo-random +-amplitude")
-    p.add_argument("--out", "--csv", dest="out", required=True, metavar="FILE.csv", help="the CSV to write; - for stdout")
+    p.add_argument("--csv", "--out", dest="out", required=True, metavar="FILE.csv", help="the telemetry CSV to write, "
+                   "- for stdout (--csv as in ddr sim run; --out is the same flag)")
     p.add_argument("--side", choices=("l", "r", "both"), default="both", help="which motors are driven (default both)")
     p.add_argument("--duties", metavar="U1,U2,...", help="step: amplitudes, duty (default 450,800)")
     p.add_argument("--hold", type=POSITIVE, metavar="S", help="step / staircase: seconds per level (default 1.5 / 0.6)")
@@ -666,7 +720,9 @@ def build_parser():
     demo = sim.add_parser("demo", help="the zig-zag with no AWC, clamping and static AWC side by side",
                           description="The default simulated demo (make sim): both boards follow a zig-zag with each "
                           "anti-windup variant; prints the metrics and writes OUT/zigzag.png and OUT/zigzag.json.")
-    demo.add_argument("--out", default=".", help="folder for zigzag.png and zigzag.json (made if missing)")
+    demo.add_argument("--out-dir", "--out", dest="out_dir", default=".", metavar="FOLDER", action=_Renamed,
+                      help="folder for zigzag.png and zigzag.json, made if missing (--out: the old spelling, kept "
+                      "for one release)")
     demo.add_argument("--corner-deg", type=POSITIVE, default=90.0, help="turn at each corner, degrees (default 90)")
     demo.add_argument("--controller", choices=("p", "pd", "pursuit", "kanayama"), help="path follower")
     demo.add_argument("--seed", type=SEED, default=0, help="simulation seed (default 0)")
@@ -910,7 +966,7 @@ def build_parser():
                        help="with --calibrate: keep the slave's figures on record, re-measure only the master's "
                        "(docs/cpu.md, 'Calibration across machines')")
     bench.set_defaults(func=cmd_bench)
-    return p
+    return _finish_parser(p)
 
 
 def _join_goal(argv):
@@ -927,16 +983,109 @@ def _join_goal(argv):
     return out
 
 
-def main(argv=None):
-    args = build_parser().parse_args(_join_goal(list(sys.argv[1:] if argv is None else argv)))
+def _version():
+    from importlib import metadata
+
     try:
-        return args.func(args)
+        return metadata.version("ddr")
+    except metadata.PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed: pip install -e .)"
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every flag's default shown where its help does not state it already (and where there is one to show);
+    descriptions wrapped as usual, but a line that starts with spaces (the examples) kept as written."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS) or action.required:
+            return text
+        return super()._get_help_string(action)
+
+    def _fill_text(self, text, width, indent):
+        import textwrap
+
+        return "\n".join(line if line[:1] == " " or not line else
+                         textwrap.fill(line, width, initial_indent=indent, subsequent_indent=indent)
+                         for line in text.splitlines())
+
+
+def _parsers(parser):
+    """(parser, its subparsers action or None) for this parser and every one below it."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    yield parser, subs[0] if subs else None
+    for action in subs:
+        for child in dict.fromkeys(action.choices.values()):  # (aliases map to the same parser)
+            yield from _parsers(child)
+
+
+def _finish_parser(p):
+    """Applied to the whole tree (every engineer's subcommands, added anywhere in build_parser): --version, the
+    help formatter with defaults, and a subcommand left out shows the list of subcommands instead of argparse's
+    'required: sim_command'."""
+    p.add_argument("--version", action="version", version="ddr " + _version())
+    for parser, sub in _parsers(p):
+        parser.formatter_class = _HelpFormatter
+        if sub is not None:
+            sub.required = False  # main() prints the subcommand list (argparse would name only the dest)
+            sub.metavar = sub.metavar or "COMMAND"
+    return p
+
+
+def _missing_command(parser, args):
+    """The parser on the command line's path whose subcommand was left out, or None."""
+    node = parser
+    while True:
+        sub = next((a for a in node._actions if isinstance(a, argparse._SubParsersAction)), None)
+        if sub is None:
+            return None
+        chosen = getattr(args, sub.dest, None)
+        if chosen is None:
+            return node
+        node = sub.choices[chosen]
+
+
+def _quiet_stdout():
+    """Point stdout at /dev/null so the interpreter's last flush of what could not be written raises nothing."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # (a test's captured stdout has no descriptor)
+        pass
+
+
+def main(argv=None):
+    import errno
+
+    parser = build_parser()
+    args = parser.parse_args(_join_goal(list(sys.argv[1:] if argv is None else argv)))
+    missing = _missing_command(parser, args)
+    if missing is not None:
+        sys.stderr.write(missing.format_help())
+        sys.stderr.write("%s: choose one of the commands above\n" % missing.prog)
+        return 2
+    try:
+        code = args.func(args)
+        sys.stdout.flush()  # a full disk or closed pipe shows here, not in the interpreter's exit
+        return code
     except DdrError as exc:
         print("ddr: error: %s" % exc, file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("ddr: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `ddr ... | head`: the reader has what it wanted
+        _quiet_stdout()
+        return 128 + 13  # as a process killed by SIGPIPE
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+            raise
+        _quiet_stdout()
+        print("ddr: error: cannot write the output: %s" % (exc.strerror or exc), file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -3,7 +3,9 @@
 # Both wheels run open loop at the duty that gives each speed (the right 3 % slower, so the two edge trains drift
 # through every phase) on a motor fast enough for 60 rad/s, from rest: the run includes the acceleration through
 # every lower speed. The firmware decodes as it would on the board (the direction hint follows its counts);
-# counts lost = |ideal - decoded| at the end, callbacks still queued left out.
+# count error = |ideal - decoded| at the end, callbacks still queued left out. An edge the decoder counts the wrong
+# way (x1 without the hint reads the direction late) is off by 2, one missed and one subtracted, so the error can
+# reach twice ideal_counts: it is an error, not a number of edges lost (counts_lost, its old name, stays one release).
 from sim.slave_sim import SlaveSim, Starved
 
 FAST_MOTOR = {"order": 1, "K": 0.08, "tau_s": 0.1, "deadzone_duty": 82.0, "omega_max_rad_s": 75.0}
@@ -26,7 +28,8 @@ def measure(mode, speed, duration_s=2.0, seed=0, irq=None, hint=True, cpu="pessi
         "mode": mode,
         "speed_rad_s": speed,
         "starved": starved,
-        "counts_lost": int(sum(lost)),
+        "count_error": int(sum(lost)),
+        "counts_lost": int(sum(lost)),  # the old name of count_error (it was never edges lost: see above)
         "ideal_counts": int(sum(abs(c) for c in sim.ideal_counts)),
         "irq_dropped": sim.irq.dropped,
         "missed_transitions": int(sum(w.decoder.missed for w in sim.loop.wheels)),
@@ -63,7 +66,7 @@ def default_mode(rows, rated_rad_s, margin=1.1, cpu="pessimistic"):
     slave holds its CPU budget at the rated speed."""
     for mode in (4, 2, 1):
         mine = [r for r in rows if r["mode"] == mode and r["speed_rad_s"] <= rated_rad_s * margin]
-        if mine and all(r["counts_lost"] == 0 and not r.get("starved") for r in mine) \
+        if mine and all(r["count_error"] == 0 and not r.get("starved") for r in mine) \
                 and budget_holds(mode, rated_rad_s, cpu):
             return mode
     return None

@@ -42,7 +42,14 @@ class Message:
         return dict(zip(protocol.fields(self.msg_id), self.values))
 
     def __repr__(self):
-        return "%s#%d%r" % (self.name, self.seq, self.values)
+        """As a person reads it: 'ACK SET_GAINS seq 143: OK' (the request's seq), else the name, seq and fields
+        with modes, flags, results and errors named (ddr.wire_text)."""
+        from ddr import wire_text
+
+        v = self.values
+        if self.msg_id == M.ACK:
+            return "ACK %s seq %d: %s" % (wire_text.message_name(v[0]), v[1], wire_text.result_name(v[2]))
+        return "%s seq %d: %s" % (self.name, self.seq, wire_text.fields_text(self.msg_id, v))
 
 
 class Peer:

@@ -7,6 +7,7 @@ import json
 import math
 
 from ddr.errors import DdrError
+from sim.plant import limits_error
 
 MODEL_KEYS = ("order", "K", "tau_s", "deadzone_duty", "omega_max_rad_s")
 GAIN_KEYS = ("kp", "ki", "awc_gain")
@@ -41,6 +42,9 @@ def check_side(side, m):
             raise DdrError("motor model side %s: %s must be > 0" % (side, k))
     if not 0 <= m["deadzone_duty"] < 1023:
         raise DdrError("motor model side %s: deadzone_duty must be 0 to 1022" % side)
+    bad = limits_error(m)  # the sane ranges the simulator, sysid and tune share (sim/plant.py)
+    if bad:
+        raise DdrError("motor model side %s: %s, beyond any motor this robot drives" % (side, bad))
 
 
 def load_model(path):
@@ -53,11 +57,16 @@ def load_model(path):
     return {"l": doc["l"], "r": doc["r"]}
 
 
+def write_json(path, doc):
+    """The file format of models and gains (OSError on failure: ddr.outputs.write_all names the output)."""
+    with open(path, "w") as f:
+        json.dump(doc, f, indent=2, sort_keys=True)
+        f.write("\n")
+
+
 def save_json(path, doc):
     try:
-        with open(path, "w") as f:
-            json.dump(doc, f, indent=2, sort_keys=True)
-            f.write("\n")
+        write_json(path, doc)
     except OSError as exc:
         raise DdrError("cannot write %s: %s" % (path, exc.strerror)) from None
 

@@ -16,21 +16,39 @@ def image_types():
     return set(FigureCanvasAgg.get_supported_filetypes())
 
 
-def velocity_comparison(runs, path, title):
-    """runs: list of (label, result, trace). Wheel speed and duty of the left wheel, one line per run."""
-    fig, (ax_w, ax_u) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+_RUN_COLOURS = ("tab:green", "tab:purple", "tab:brown")  # runs; the wheels keep blue (left) and red (right)
+_WHEEL_COLOURS = {"l": "tab:blue", "r": "tab:red"}
+_WHEEL_NAMES = {"l": "left", "r": "right"}
+_LINE_STYLES = ("-", "--", ":", "-.")  # runs of one wheel: the wheel keeps its colour, each run its style
+
+
+def velocity_comparison(runs, path, title, duty_limit=1023):
+    """runs: list of (label, result, trace). Both wheels' speeds (left blue, right red) and duties, one line style
+    per run, against the setpoints."""
+    fig, (ax_w, ax_u) = plt.subplots(2, 1, sharex=True, figsize=(9, 6.5))
     first = runs[0][2]
-    ax_w.plot(first["t_s"], first["setpoint_l"], "k--", lw=1, label="setpoint")
-    for label, result, trace in runs:
-        ax_w.plot(trace["t_s"], trace["omega_true_l"], lw=1.2,
-                  label="%s (overshoot %.1f %%, IAE %.2f)" % (label, result["overshoot_percent"], result["iae"]))
-        ax_u.plot(trace["t_s"], trace["duty_l"], lw=1, label=label)
+    windup = runs[0][1].get("scenario") == "windup"
+    for side in ("l", "r"):
+        c, name = _WHEEL_COLOURS[side], _WHEEL_NAMES[side]
+        ax_w.plot(first["t_s"], first["setpoint_" + side], color=c, ls=(0, (1, 1)), lw=0.9, alpha=0.7,
+                  label="%s setpoint" % name)
+        for i, (label, result, trace) in enumerate(runs):
+            ls = _LINE_STYLES[i % len(_LINE_STYLES)]
+            peak = result.get("wheels", {}).get(side, result)
+            what = "undershoot" if windup else "overshoot"
+            ax_w.plot(trace["t_s"], trace["omega_true_" + side], color=c, ls=ls, lw=1.2,
+                      label="%s, %s (%s %.1f %%, IAE %.2f rad)" % (name, label, what, peak["overshoot_percent"],
+                                                                 peak["iae"]))
+            ax_u.plot(trace["t_s"], trace["duty_" + side], color=c, ls=ls, lw=1, label="%s, %s" % (name, label))
     ax_w.set_ylabel("wheel speed, rad/s")
-    ax_w.legend(fontsize=8)
+    ax_w.legend(fontsize=7)
     ax_w.grid(alpha=0.3)
-    ax_u.set_ylabel("duty")
+    for sign in (1, -1):
+        ax_u.axhline(sign * duty_limit, color="grey", ls="-.", lw=0.8,
+                     label="\u00b1%d limit" % duty_limit if sign > 0 else None)
+    ax_u.set_ylabel("duty, counts of \u00b1%d" % duty_limit)
     ax_u.set_xlabel("time, s")
-    ax_u.axhline(1023, color="grey", lw=0.5)
+    ax_u.legend(fontsize=7)
     ax_u.grid(alpha=0.3)
     ax_w.set_title(title)
     fig.tight_layout()
@@ -39,32 +57,43 @@ def velocity_comparison(runs, path, title):
 
 
 def sysid_report(result, path, simulate):
-    """Measured against simulated speed for every dataset and side, and the static curves."""
+    """Measured against simulated speed for every dataset and side (the log drawn thin over a wide, pale model line,
+    so the data shows through), and the static curves."""
     sides = list(result["sides"])
     n = max(len(res["records"]) for res in result["sides"].values())
-    fig, axes = plt.subplots(n + 1, len(sides), figsize=(6 * len(sides), 2.6 * (n + 1)), squeeze=False)
+    fig, axes = plt.subplots(n + 1, len(sides), figsize=(6 * len(sides), 2.8 * (n + 1)), squeeze=False)
     for j, side in enumerate(sides):
         res = result["sides"][side]
         m = res["model"]
-        for i, rec in enumerate(res["records"]):
+        name = _WHEEL_NAMES.get(side, side)
+        for i in range(n):
             ax = axes[i][j]
-            ax.plot(rec.t, rec.omega[side], lw=0.8, label="logged")
-            ax.plot(rec.t, simulate(m, rec.duty[side], rec.dt, result["window"]), lw=0.8,
-                    label="model (fit %.1f %%)" % res["fits"][i])
-            ax.set_title("%s, side %s" % (rec.name.split("/")[-1], side), fontsize=9)
-            ax.set_ylabel("rad/s")
+            if i >= len(res["records"]):
+                ax.set_visible(False)
+                continue
+            rec = res["records"][i]
+            ax.plot(rec.t, simulate(m, rec.duty[side], rec.dt, result["window"]), color="tab:orange", lw=2.4,
+                    alpha=0.45, zorder=1, label="model (fit %.1f %%)" % res["fits"][i])
+            ax.plot(rec.t, rec.omega[side], color=_WHEEL_COLOURS.get(side, "tab:blue"), lw=0.8, zorder=2,
+                    label="logged, %s wheel" % name)
+            ax.set_title("%s, %s wheel" % (rec.name.split("/")[-1], name), fontsize=9)
+            ax.set_ylabel("wheel speed, rad/s")
+            ax.set_xlabel("time, s")
             ax.legend(fontsize=7)
             ax.grid(alpha=0.3)
         ax = axes[n][j]
         pts = res["static"]["points"]
         if pts:
             u = [p[0] for p in pts]
-            ax.plot(u, [p[1] for p in pts], ".", ms=4, label="plateaus")
+            ax.plot(u, [p[1] for p in pts], ".", ms=4, color=_WHEEL_COLOURS.get(side, "tab:blue"),
+                    label="plateaus, %s wheel" % name)
         uu = np.linspace(-1023, 1023, 400)
-        ax.plot(uu, static_speed(m, uu), lw=1, label="K %.4g, dead-zone %.0f, bound %.1f" % (
-            m["K"], m["deadzone_duty"], m["omega_max_rad_s"]))
-        ax.set_xlabel("duty")
-        ax.set_ylabel("steady rad/s")
+        ax.plot(uu, static_speed(m, uu), color="tab:orange", lw=1, ls="--",
+                label="model: K %.4g rad/s per duty, dead-zone %.0f, bound %.1f rad/s" % (
+                    m["K"], m["deadzone_duty"], m["omega_max_rad_s"]))
+        ax.set_title("static curve, %s wheel" % name, fontsize=9)
+        ax.set_xlabel("duty, counts of \u00b11023")
+        ax.set_ylabel("steady wheel speed, rad/s")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -72,28 +101,37 @@ def sysid_report(result, path, simulate):
     plt.close(fig)
 
 
-def tune_report(curves, path, title):
-    """curves: list of (label, t, speed, duty, setpoint) for one wheel."""
-    fig, (ax_w, ax_u) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
-    for label, t, w, u, sp in curves:
-        ax_w.plot(t, w, lw=1.2, label=label)
-        ax_u.plot(t, u, lw=1, label=label)
-    ax_w.plot(curves[0][1], curves[0][4], "k--", lw=1, label="setpoint")
-    ax_w.set_ylabel("wheel speed, rad/s")
-    ax_w.legend(fontsize=8)
-    ax_w.grid(alpha=0.3)
-    ax_u.set_ylabel("duty")
-    ax_u.set_xlabel("time, s")
-    ax_u.grid(alpha=0.3)
-    ax_w.set_title(title)
+def tune_report(sides, path, title, duty_limit=1023):
+    """sides: {"l": curves, "r": curves}, curves a list of (label, t, speed, duty, setpoint): one column per wheel,
+    speed above duty."""
+    cols = [s for s in ("l", "r") if s in sides]
+    fig, axes = plt.subplots(2, len(cols), sharex=True, figsize=(6.5 * len(cols), 6), squeeze=False)
+    for j, side in enumerate(cols):
+        ax_w, ax_u = axes[0][j], axes[1][j]
+        name = _WHEEL_NAMES[side]
+        curves = sides[side]
+        for i, (label, t, w, u, sp) in enumerate(curves):
+            ls = _LINE_STYLES[i % len(_LINE_STYLES)]
+            ax_w.plot(t, w, ls=ls, lw=1.2, label="anti-windup %s" % label)
+            ax_u.plot(t, u, ls=ls, lw=1, label="anti-windup %s" % label)
+        ax_w.plot(curves[0][1], curves[0][4], "k", ls=(0, (1, 1)), lw=1, label="setpoint")
+        ax_w.set_title("%s wheel" % name, fontsize=10)
+        ax_w.set_ylabel("wheel speed, rad/s")
+        ax_w.legend(fontsize=8)
+        ax_w.grid(alpha=0.3)
+        for sign in (1, -1):
+            ax_u.axhline(sign * duty_limit, color="grey", ls="-.", lw=0.8,
+                         label="\u00b1%d limit" % duty_limit if sign > 0 else None)
+        ax_u.set_ylabel("duty, counts of \u00b1%d" % duty_limit)
+        ax_u.set_xlabel("time, s")
+        ax_u.legend(fontsize=8)
+        ax_u.grid(alpha=0.3)
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-_RUN_COLOURS = ("tab:green", "tab:purple", "tab:brown")  # runs; the wheels keep blue (left) and red (right)
-_WHEEL_COLOURS = {"l": "tab:blue", "r": "tab:red"}
-_WHEEL_NAMES = {"l": "left", "r": "right"}
 
 
 def _run_label(label, result):

@@ -7,6 +7,27 @@ from sim.slave_sim import SlaveSim, Starved
 from slave import config as slave_config
 
 
+def bound_rad_s(motors=None):
+    """The slower wheel's speed bound (rad/s): what a target must stay within."""
+    motors = motors or {}
+    return min(float(motors.get(side, DEFAULT_MOTOR).get("omega_max_rad_s", DEFAULT_MOTOR["omega_max_rad_s"]))
+               for side in ("l", "r"))
+
+
+def check_target(name, target, motors=None):
+    """A step's target: velocity-step only, non-zero (a step to 0 from rest measures nothing: 467 % 'overshoot' of
+    the noise) and within the model's bound (beyond it the wheels never get there)."""
+    if name not in scenarios.SCENARIOS:
+        raise DdrError("unknown scenario %r: choose one of %s" % (name, ", ".join(sorted(scenarios.SCENARIOS))))
+    bound = bound_rad_s(motors)
+    if name != "velocity-step":
+        raise DdrError("--target is for the velocity-step scenario: windup asks 1.3 x the model's bound (%g rad/s), "
+                       "then 0.5 x" % bound)
+    if target == 0 or abs(target) > bound:
+        raise DdrError("--target %g rad/s: a step needs a target with 0 < |target| <= %g rad/s (the motors' bound, "
+                       "the model's omega_max_rad_s)" % (target, bound))
+
+
 def make_scenario(name, target=None, omega_max=None):
     if name not in scenarios.SCENARIOS:
         raise DdrError("unknown scenario %r: choose one of %s" % (name, ", ".join(sorted(scenarios.SCENARIOS))))
@@ -20,9 +41,9 @@ def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=N
     cfg = dict(config or {})
     cfg["awc"] = awc
     motors = motors or {}
-    omega_max = min(m.get("omega_max_rad_s", DEFAULT_MOTOR["omega_max_rad_s"]) for m in (
-        motors.get("l", DEFAULT_MOTOR), motors.get("r", DEFAULT_MOTOR)))
-    scenario = make_scenario(name, target, omega_max)
+    if target is not None:
+        check_target(name, target, motors)
+    scenario = make_scenario(name, target, bound_rad_s(motors))
     try:
         sim = SlaveSim(config=cfg, motors=motors, irq=irq, seed=seed, cpu=cpu, cpu_factor=cpu_factor)
     except ValueError as exc:
@@ -48,7 +69,7 @@ def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=N
         "awc": awc,
         "duration_s": round(float(t[-1]), 6),
         "target_rad_s": scenario.target,
-        "overshoot_percent": max(w["overshoot_percent"] for w in per_wheel.values()),
+        "overshoot_percent": max(w["overshoot_percent"] for w in per_wheel.values()),  # windup: see undershoot_percent
         "settling_s": max(w["settling_s"] for w in per_wheel.values()),
         "iae": max(w["iae"] for w in per_wheel.values()),
         "saturated_fraction": max(w["saturated_fraction"] for w in per_wheel.values()),
@@ -63,4 +84,9 @@ def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=N
         "wheels": per_wheel,
         "seed": seed,
     }
+    if scenario.name == "windup":  # its step is down (1.3 x bound to 0.5 x): the peak is an undershoot, named so
+        # (overshoot_percent stays beside it for one release, for scripts that read it)
+        result["undershoot_percent"] = result["overshoot_percent"]
+        for w in per_wheel.values():
+            w["undershoot_percent"] = w["overshoot_percent"]
     return result, trace

@@ -12,6 +12,7 @@ from scipy import optimize
 
 from ddr import hwmodel
 from ddr.errors import DdrError
+from sim.plant import MODEL_LIMITS, limits_error
 
 MIN_ROWS = 50
 PLATEAU_MIN_S = 0.3  # a plateau shorter than this is not steady
@@ -181,8 +182,8 @@ def refine(records, side, p0, window):
     """Least squares of the simulated speed against the logged one over whole records."""
     names = ["K", "tau_s", "deadzone_duty", "omega_max_rad_s"] if p0["order"] == 1 else \
         ["K", "zeta", "wn", "deadzone_duty", "omega_max_rad_s"]
-    lo = {"K": 1e-6, "tau_s": 1e-3, "deadzone_duty": 0.0, "omega_max_rad_s": 1e-2, "zeta": 0.05, "wn": 0.5}
-    hi = {"K": 10.0, "tau_s": 10.0, "deadzone_duty": 1022.0, "omega_max_rad_s": 1e4, "zeta": 3.0, "wn": 500.0}
+    lo = {k: v[0] for k, v in MODEL_LIMITS.items()}  # the sane ranges every model file is held to
+    hi = {k: v[1] for k, v in MODEL_LIMITS.items()}
 
     def params(x):
         p = dict(p0)
@@ -275,21 +276,68 @@ def coupling(records, side):
     return float(np.mean(ratios)) if ratios else None
 
 
-def identify(paths, sides=("l", "r"), order="auto", window=2, cpr=390):
+WINDOW_MAX = 50  # ticks: the firmware's ma_window range is 1 to 50 (slave/config.py)
+CPR_TOLERANCE = 1.25  # --cpr and what the logs' counts and speeds give may differ by this factor at most
+
+
+def check_window(records, window):
+    """The moving average must be shorter than a plateau (PLATEAU_MIN_S), whose steady speed sysid reads: a longer
+    one smears every step (--window 100000 fitted 1.6 %)."""
+    dt = max(r.dt for r in records)
+    most = min(WINDOW_MAX, int(PLATEAU_MIN_S / dt - 1e-9))
+    if window > most:
+        raise DdrError("--window %d ticks is %.3g s at these logs' %.3g ms ticks: the moving average must be shorter "
+                       "than the %g s plateaus the speed is read on, at most %d ticks here (the firmware's is 2)"
+                       % (window, window * dt, dt * 1e3, PLATEAU_MIN_S, most))
+
+
+def implied_cpr(records, side):
+    """Counts per revolution as the logs' counts and speeds give them (counts moved over angle turned); None without
+    count columns or under one revolution turned."""
+    counts = angle = 0.0
+    for r in records:
+        if r.counts is not None:
+            counts += float(np.abs(np.diff(r.counts[side])).sum())
+            angle += float((np.abs(r.omega[side][1:]) * np.diff(r.t)).sum())
+    return counts * 2.0 * math.pi / angle if angle > 2.0 * math.pi and counts > 0 else None
+
+
+def check_cpr(records, side, cpr):
+    implied = implied_cpr(records, side)
+    if implied is not None and not 1.0 / CPR_TOLERANCE <= cpr / implied <= CPR_TOLERANCE:
+        raise DdrError("--cpr %d counts per revolution disagrees with the logs: their counts and speeds give %.0f on "
+                       "side %s (390 per x1 decode mode on this robot's encoders)" % (cpr, implied, side))
+
+
+def identify(paths, sides=("l", "r"), order="auto", window=2, cpr=390, progress=None):
     """window: the moving average (ticks) the logged speed went through, the firmware's default being 2; 0 for a
-    raw speed signal."""
+    raw speed signal. progress(done, total, what) is called as each side's steps finish."""
     records = [read_csv(p) for p in paths]
+    check_window(records, window)
     result = {"datasets": [r.name for r in records], "window": window, "sides": {}}
+    drivens = {}
     for side in sides:
         driven = [r for r in records if np.any(r.duty[side] != 0)]
         if not driven:
             raise DdrError("no log drives side %s (all its duties are zero)" % side)
+        check_cpr(driven, side, cpr)
+        drivens[side] = driven
+    for i, side in enumerate(sides):
+        driven = drivens[side]
         res = identify_side(driven, side, order, window)
+        bad = limits_error(res["model"])
+        if bad:
+            raise DdrError("side %s: the fitted model's %s: are these a motor's bench logs (ddr bench-motor)?"
+                           % (side, bad))
+        if progress:
+            progress(2 * i + 1, 2 * len(sides), "side %s fitted" % side)
         res["cross_validation"] = cross_validate(driven, side, order, window)
         res["ma_noise_rad_s"] = ma_noise(driven, side, cpr)
         res["coupling_fraction"] = coupling(records, side)
         res["records"] = driven
         result["sides"][side] = res
+        if progress:
+            progress(2 * i + 2, 2 * len(sides), "side %s cross-validated" % side)
     return result
 
 

@@ -231,10 +231,13 @@ def position_gains(models):
             "k_beta": round(-0.5 * k_rho, 3), "wheel_radius_m": WHEEL_RADIUS_M, "wheel_base_m": WHEEL_BASE_M}
 
 
-def tune(models, **kw):
+def tune(models, progress=None, **kw):
+    """progress(done, total, what) as each wheel's design is done."""
     out = {"version": 1}
-    for side in ("l", "r"):
+    for i, side in enumerate(("l", "r")):
         out[side] = tune_side(models[side], **kw)
+        if progress:
+            progress(i + 1, 2, "side %s tuned" % side)
         g = out[side]
         g["kp_e4"], g["ki_e4"], g["awc_e4"] = model_files.gains_e4(g)  # what the slave's SET_GAINS carries
     out["position"] = position_gains(models)

@@ -16,7 +16,7 @@ def test_input_block_clips_then_removes_the_deadzone():
 
 
 def test_first_order_matches_the_analytic_step():
-    p = MotorPlant(dict(DEFAULT_MOTOR, omega_max_rad_s=1e9))
+    p = MotorPlant(dict(DEFAULT_MOTOR, omega_max_rad_s=327.0))  # the sane top: no clip at these speeds
     t = np.linspace(0.0, 0.5, 51)
     omega, theta = p.sample(500.0, t.tolist())
     expect = np.array([first_order_step(0.055, 0.1, 500.0, x) for x in t])
@@ -57,7 +57,7 @@ def test_commit_continues_exactly():
 
 
 def test_second_order_settles_to_the_same_gain_with_overshoot():
-    p = MotorPlant(dict(DEFAULT_MOTOR, order=2, zeta=0.5, wn=30.0, omega_max_rad_s=1e9))
+    p = MotorPlant(dict(DEFAULT_MOTOR, order=2, zeta=0.5, wn=30.0, omega_max_rad_s=327.0))
     omega, _ = p.sample(400.0, np.linspace(0, 1.0, 1001).tolist())
     final = 0.055 * 400
     assert omega[-1] == pytest.approx(final, rel=1e-4)
@@ -66,7 +66,7 @@ def test_second_order_settles_to_the_same_gain_with_overshoot():
 
 
 def test_critically_damped_second_order_works():
-    p = MotorPlant(dict(DEFAULT_MOTOR, order=2, zeta=1.0, wn=30.0, omega_max_rad_s=1e9))
+    p = MotorPlant(dict(DEFAULT_MOTOR, order=2, zeta=1.0, wn=30.0, omega_max_rad_s=327.0))
     omega, _ = p.sample(400.0, np.linspace(0, 1.0, 101).tolist())
     assert max(omega) <= 0.055 * 400 * 1.001
 

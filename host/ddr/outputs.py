@@ -1,0 +1,88 @@
+# Output files of every command: checked before any work (folder there and writable, a plot's format from its suffix),
+# then written all or none: each to a temporary file beside it, renamed into place only when every one is written.
+import os
+import tempfile
+
+from ddr.errors import DdrError
+
+
+def _image_types():
+    from ddr import plot
+
+    return plot.image_types()
+
+
+def check(files=(), plots=(), folders=()):
+    """files, plots: (flag, path) pairs, path None or "-" when not asked for; folders: (flag, path) of a folder that
+    will be made if missing. Raises DdrError naming the first output that cannot be written."""
+    for flag, path in list(files) + list(plots):
+        if not path or path == "-":
+            continue
+        if os.path.isdir(path):
+            raise DdrError("cannot write %s %s: it is a folder, give a file name" % (flag, path))
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise DdrError("cannot write %s %s: no folder %s (make it first)" % (flag, path, folder))
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise DdrError("cannot write %s %s: the folder %s is not writable" % (flag, path, folder))
+    kinds = None
+    for flag, path in plots:
+        if not path:
+            continue
+        kinds = kinds or _image_types()
+        ext = os.path.splitext(path)[1].lower().lstrip(".")
+        if ext not in kinds:
+            raise DdrError("cannot write %s %s: a plot's file name must end in one of .%s" % (
+                flag, path, ", .".join(sorted(kinds))))
+    for flag, path in folders:
+        if os.path.exists(path) and not os.path.isdir(path):
+            raise DdrError("cannot write into %s %s: it is a file, not a folder" % (flag, path))
+        parent = path
+        while not os.path.isdir(parent):  # the nearest folder that exists must let us make the rest
+            parent = os.path.dirname(os.path.abspath(parent))
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise DdrError("cannot make %s %s: the folder %s is not writable" % (flag, path, parent))
+
+
+def make_folder(flag, path):
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise DdrError("cannot make %s %s: %s" % (flag, path, exc.strerror)) from None
+
+
+def write_all(outputs):
+    """outputs: (path, write) pairs, write(temp_path) writing the file (a temp path with the same suffix, so a plot
+    keeps its format). Every file is written to its temp first; only if all succeed are they renamed into place
+    (os.replace). On any failure every temp goes and no output is touched. Returns the paths written."""
+    temps = []
+    try:
+        for path, write in outputs:
+            folder, base = os.path.split(os.path.abspath(path))
+            try:
+                fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + base + ".", suffix=os.path.splitext(base)[1])
+                os.close(fd)
+                temps.append((tmp, path))
+                write(tmp)
+            except DdrError:
+                raise
+            except OSError as exc:
+                raise DdrError("cannot write %s: %s" % (path, exc.strerror or exc)) from None
+        for tmp, path in temps:
+            mode = 0o666 & ~_umask()
+            os.chmod(tmp, mode)  # mkstemp makes it 0600: the output gets the mode a plain open() would give
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp, _ in temps:
+            try:
+                os.remove(tmp)
+            except OSError:
+                pass
+        raise
+    return [p for _, p in temps]
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
