@@ -24,8 +24,8 @@ from common import host_messages as H
 from common import messages as M
 from master import paths
 
-MAX_CLIENTS = const(2)
-MAX_RATE_HZ = const(20)  # telemetry frames per second, all clients together (docs/host-link.md: the CPU budget)
+_MAX_CLIENTS = const(2)
+_MAX_RATE_HZ = const(20)  # telemetry frames per second, all clients together (docs/host-link.md: the CPU budget)
 _RX_CHUNK = const(64)  # bytes read per client per poll
 _READ_MS = const(40)  # sockets read at most this often (a read costs about 1 ms even when empty)
 _STARVE_MS = const(100)  # and at least this often, even in a pass with little time before the tick
@@ -34,14 +34,14 @@ _HEARTBEAT_MS = const(500)  # HEARTBEAT to every client (a host calls the robot 
 _STATS_MS = const(1000)  # HOST_STATS to every streaming client
 _STILL_RAD_S = 0.5  # after losing its controller the slave is disarmed once both wheels are below this
 # kinds of PATH_BEGIN
-POINTS_STOP = const(0)
-POINTS_PASS = const(1)
-PATH_STOP = const(2)
-PATH_ROUND = const(3)
+_POINTS_STOP = const(0)
+_POINTS_PASS = const(1)
+_PATH_STOP = const(2)
+_PATH_ROUND = const(3)
 # kinds of CURVE
-CIRCLE = const(0)
-LEMNISCATE = const(1)
-ZIGZAG = const(2)
+_CIRCLE = const(0)
+_LEMNISCATE = const(1)
+_ZIGZAG = const(2)
 _POSE_FMT = H.FORMATS[H.POSE]
 _HB_FMT = M.FORMATS[M.HEARTBEAT]
 _STATS_FMT = H.FORMATS[H.HOST_STATS]
@@ -196,7 +196,7 @@ class HostLink:
         except OSError:  # gone again
             return
         sock = got[0]
-        if len(self.conns) >= MAX_CLIENTS:
+        if len(self.conns) >= _MAX_CLIENTS:
             try:
                 sock.close()
             except OSError:
@@ -211,7 +211,7 @@ class HostLink:
         struct.pack_into(H.FORMATS[H.HELLO], tx.payload, 0,
                          nonce[0] | (nonce[1] << 8) | (nonce[2] << 16) | (nonce[3] << 24),
                          nonce[4] | (nonce[5] << 8) | (nonce[6] << 16) | (nonce[7] << 24),
-                         0 if self.pad is None else 1, 1 if self.controller is not None else 0, MAX_RATE_HZ)
+                         0 if self.pad is None else 1, 1 if self.controller is not None else 0, _MAX_RATE_HZ)
         self._write(c, tx.finish(H.HELLO))
 
     def _drop_closed(self):
@@ -351,7 +351,7 @@ class HostLink:
         if msg_id == H.GOTO:
             return self._goto(v)
         if msg_id == H.PATH_BEGIN:
-            if not 1 <= v[0] <= paths.MAX_POINTS or v[1] > PATH_ROUND:
+            if not 1 <= v[0] <= paths.MAX_POINTS or v[1] > _PATH_ROUND:
                 return M.BAD_ARG
             self._path = None  # (first: the old one's RAM back before the new one's is taken)
             self._path = array("i", bytes(8 * v[0]))
@@ -374,7 +374,7 @@ class HostLink:
         for o in self.conns:
             if o is not c:
                 others += o.rate_hz
-        if rate + others > MAX_RATE_HZ:
+        if rate + others > _MAX_RATE_HZ:
             return M.BAD_ARG
         c.rate_hz = rate
         if rate:
@@ -436,20 +436,20 @@ class HostLink:
         p = self.node.planner
         kind = self._path_kind
         pose = self.node.pose()
-        if kind == POINTS_STOP or kind == POINTS_PASS:
-            return self._goal(p.points, pose, xs, ys, kind == POINTS_STOP)
-        return self._goal(p.path, pose, xs, ys, None, "path", "round" if kind == PATH_ROUND else "stop")
+        if kind == _POINTS_STOP or kind == _POINTS_PASS:
+            return self._goal(p.points, pose, xs, ys, kind == _POINTS_STOP)
+        return self._goal(p.path, pose, xs, ys, None, "path", "round" if kind == _PATH_ROUND else "stop")
 
     def _curve(self, v):
         kind = v[0]
         size = v[2] * 0.001
         x, y, th = self.node.pose()
         p = self.node.planner
-        if kind == CIRCLE:
+        if kind == _CIRCLE:
             return self._goal(_curve_goal, p, (x, y, th), paths.circle, size, x, y, th, v[1] or 1)
-        if kind == LEMNISCATE:
+        if kind == _LEMNISCATE:
             return self._goal(_curve_goal, p, (x, y, th), paths.lemniscate, size, x, y, th)
-        if kind == ZIGZAG:
+        if kind == _ZIGZAG:
             return self._goal(_zigzag_goal, p, (x, y, th), v[1], size, v[3], v[4])
         return M.BAD_ARG
 

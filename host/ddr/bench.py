@@ -134,6 +134,8 @@ def run_all(progress=None):
     if progress:
         progress(3, 4)
     ram = romfs.bench_figures("slave")
+    master_ram = romfs.bench_figures("master")
+    master = master_figures()
     if progress:
         progress(4, 4)
     mode = config.DEFAULTS["decode"]
@@ -155,4 +157,25 @@ def run_all(progress=None):
         result["encoder_handler_cost_ratio_x%d_%s" % (m, path)] = ratio
     result.update(cpu)
     result.update(ram)
+    result.update({"master_" + k: v for k, v in master_ram.items()})
+    result.update(master)
     return result
+
+
+def master_figures():
+    """The master with its host link (a client streaming POSE at 10 Hz, sending its heartbeats) and the OLED, the
+    robot on a circle: CPU load at both ends of the calibration (board microseconds: deterministic), and the time
+    from losing the controlling client to still wheels (simulated time)."""
+    from ddr import netrun
+
+    out = {}
+    for end in ("central", "pessimistic"):
+        r = netrun.master_load(end)
+        tag = "" if end == "central" else "_pessimistic"
+        out["master_cpu_load_percent_wifi_oled" + tag] = round(r["load_percent"], 1)
+        out["master_tick_overruns_wifi_oled" + tag] = r["overruns"]
+        out["master_oled_refreshes_per_s" + tag] = round(r["oled_refreshes_per_s"], 2)
+    stop = netrun.stop_times()
+    out["controller_closed_to_still_s"] = round(stop["closed"], 3)
+    out["controller_silent_to_still_s"] = round(stop["silent"], 3)
+    return out

@@ -6,56 +6,18 @@ import pytest
 from common import auth
 from common import host_messages as H
 from common import messages as M
-from ddr.link import Peer, path_crc
+from ddr import netrun
+from ddr.link import path_crc
+from ddr.netrun import KEY, Client, start_circle
 from master import node as mnode
 from sim.net import MemListener
 from sim.robot_sim import RobotSim
 
-KEY = bytes(range(32))
-
-
-class Client:
-    """A host on one connection: ddr.link's Peer for the frames, the in-memory socket for the bytes."""
-
-    def __init__(self, robot, listener, key=KEY):
-        self.robot = robot
-        self.sock = listener.connect()
-        self.peer = Peer()
-        if key is not None:
-            self.peer.pad = auth.pads(key)
-        robot.run(0.3)  # accepted, HELLO sent
-        self.pump()
-        assert self.peer.nonce is not None, "no HELLO"
-
-    def pump(self):
-        self.peer.feed(self.sock.recv())
-
-    def send(self, msg_id, values, sign=True, ack=True, run_s=0.1):
-        self.sock.send(self.peer.frame(msg_id, values, ack=ack, sign=sign))
-        self.robot.run(run_s)
-        self.pump()
-
-    def ack(self, msg_id, values, sign=True, run_s=0.1):
-        """The result of one acknowledged command (None: no ACK came)."""
-        seen = self.peer.received
-        self.send(msg_id, values, sign=sign, run_s=run_s)
-        acks = [m for m in list(self.peer.inbox)[seen - self.peer.received:] if m.msg_id == M.ACK and
-                m.values[0] == msg_id] if self.peer.received > seen else []
-        return acks[-1].values[2] if acks else None
-
-    def heartbeats(self, seconds, period=0.2):
-        for _ in range(round(seconds / period)):
-            self.send(M.HEARTBEAT, (0, 0, 0, 0), ack=False, run_s=period)
-
-    def of(self, msg_id):
-        return [m for m in self.peer.inbox if m.msg_id == msg_id]
 
 
 @pytest.fixture
 def robot():
-    listener = MemListener()
-    r = RobotSim(listener=listener, key=KEY)
-    r.run(0.6)
+    r, listener = netrun.robot()
     assert r.node.mode == mnode.IDLE
     return r, listener
 
@@ -234,37 +196,12 @@ def test_gains_and_configuration_are_relayed_to_the_slave_bit_exact(robot):
     assert c.ack(M.SET_GAINS, gains) == M.BAD_STATE  # the slave takes gains only disarmed
 
 
-def wheels_still_after(r, limit_s):
-    """Seconds of simulated time until both true wheel speeds are below 0.5 rad/s (1.7 cm/s; None: not within
-    limit_s). Below that the PI output is inside the motors' dead-zone and the wheels coast to rest."""
-    t0 = r.t_us
-    done = []
-
-    def still(sim):
-        w = sim.slave.true_speeds(sim.slave.last_tick_us)
-        return abs(w[0]) < 0.5 and abs(w[1]) < 0.5
-
-    r.run(limit_s, until=lambda sim: still(sim) and not done.append(1))
-    return (r.t_us - t0) * 1e-6 if done else None
-
-
-def start_circle(r, lst):
-    c = Client(r, lst)
-    assert c.ack(M.SET_MODE, (M.ARMED, 0)) == M.OK
-    r.run(0.2)
-    assert c.ack(H.CURVE, (0, 1, 500, 0, 0)) == M.OK  # a circle of 0.5 m
-    c.heartbeats(1.0)
-    assert r.node.mode == mnode.RUNNING
-    w = r.slave.true_speeds(r.slave.last_tick_us)
-    assert min(abs(w[0]), abs(w[1])) > 10.0  # well under way
-    return c
-
-
 def test_the_controller_closing_its_connection_stops_the_robot_and_nothing_resumes(robot):
     r, lst = robot
     c = start_circle(r, lst)
+    assert r.node.mode == mnode.RUNNING and not netrun.still(r)  # under way
     c.sock.close()
-    t = wheels_still_after(r, 2.0)
+    t = netrun.seconds_until_still(r, 2.0)
     assert t is not None and t < 0.4, t  # measured 0.31-0.32 s over 5 seeds
     r.run(1.0)
     assert r.node.goal is None and r.node.mode == mnode.IDLE  # stopped, then disarmed once still
@@ -276,7 +213,8 @@ def test_the_controller_closing_its_connection_stops_the_robot_and_nothing_resum
 def test_a_silent_controller_is_lost_after_its_timeout(robot):
     r, lst = robot
     start_circle(r, lst)
-    t = wheels_still_after(r, 3.0)  # no more heartbeats: 0.5 s, then the wheels brake
+    assert r.node.mode == mnode.RUNNING and not netrun.still(r)
+    t = netrun.seconds_until_still(r, 3.0)  # no more heartbeats: 0.5 s, then the wheels brake
     assert t is not None and 0.4 <= t < 0.8, t  # 0.60-0.64 s: 0.5 s less the last heartbeat's 0.2 s, then 0.3 s
     assert r.node.goal is None
 
