@@ -295,6 +295,7 @@ class RobotLink(SerialLink):
         self.robot_has_key = bool(f["has_key"])
         self.max_rate_hz = f["max_rate_hz"]
         self.controlling = False
+        self._goal_seen = self.received
         self._hb_stop = threading.Event()
         self._hb = threading.Thread(target=self._heartbeats, name="ddr-robot-heartbeat", daemon=True)
         self._hb.start()
@@ -315,8 +316,11 @@ class RobotLink(SerialLink):
         if not self.robot_has_key:
             raise LinkError("the robot has no link key, so its link is read-only: provision it over USB "
                             "(ddr provision)")
+        seen = self.received
         msg = self.request(msg_id, values)
         self.controlling = True
+        if msg_id in (H.GOTO, H.PATH_GO, H.CURVE):
+            self._goal_seen = seen
         return msg
 
     def ask(self, msg_id, values, reply_id):
@@ -370,6 +374,24 @@ class RobotLink(SerialLink):
         if not 1 <= size <= 65535 or not 0 <= legs <= 255 or not 0 <= corner_deg <= 255:
             raise LinkError("curve size 1 mm to 65.5 m, legs 0-255, corner 0-255 degrees")
         return self.command(H.CURVE, (CURVE_KINDS[kind], legs, size, corner_deg, 1 if rounded else 0))
+
+    def wait_done(self, timeout_s=60.0):
+        """After a goal (goto, follow, curve): the POSE that shows it ended (mode no longer RUNNING), as a dict;
+        LinkError if it does not within timeout_s. Streams POSE at 5 Hz if no stream was asked for."""
+        if self.latest.get(H.POSE) is None:
+            self.stream(5)
+        seen = self._goal_seen
+        running = self.wait_for(lambda m: m.msg_id == H.POSE and m.values[10] == 3, timeout_s, seen=seen)
+        if running is None:
+            raise LinkError("the robot never started the goal within %g s" % timeout_s)
+        end = self.wait_for(lambda m: m.msg_id == H.POSE and m.values[10] != 3, timeout_s)
+        if end is None:
+            raise LinkError("the goal did not end within %g s" % timeout_s)
+        f = end.fields()
+        if f["mode"] != 2:  # ARMED: done; anything else is a stop or a fault
+            raise LinkError("the goal ended in %s (%s)" % (protocol.MASTER_MODES[f["mode"]],
+                                                            protocol.MASTER_FAULTS[f["fault"]]))
+        return f
 
     def get_gains(self, side):
         return self.ask(M.GET_GAINS, (side,), M.GAINS)
