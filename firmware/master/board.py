@@ -27,6 +27,9 @@ _SETTINGS = "master.json"  # on the board's filesystem, beside main.py
 _WIFI = "wifi.json"  # {"ssid": ..., "password": ...}: the network the host link joins (none: no Wi-Fi)
 _KEY = "host.key"  # the link key, 64 hex digits (none: the host link is read-only)
 _GC_FREE = const(6144)  # bytes of free heap below which the host link's garbage is collected
+# the OLED page (about 2.5 KB with its framebuffer, docs/oled.md) only if this much is free once the node and the
+# host link are built: a 100-vertex path takes about 2.7 KB more, and the host link's garbage needs room
+_OLED_MIN_FREE = const(9216)
 
 
 def maintenance_requested():
@@ -146,8 +149,10 @@ def start(uart, net=None):
         from master.host_link import HostLink
 
         node.host = HostLink(node, net[0], net[1], os.urandom, node.cfg["host_timeout_ms"], _collect)
+    gc.collect()
     try:  # the display's driver clears it in one blocking 23 ms transfer: here, before the loop starts
-        node.oled = oled()
+        # the display is the one part the robot can do without: only with room left for paths and the link
+        node.oled = oled() if gc.mem_free() >= _OLED_MIN_FREE else None
     except Exception:  # (anything else a display can throw, MemoryError included: the robot runs without it)
         node.oled = None
     # Collections only when an allocation fails: a function whose frame needs more than 11 words takes it from the
