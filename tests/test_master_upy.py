@@ -60,6 +60,19 @@ def test_a_stray_ctrl_c_costs_a_second_of_silence_then_a_new_node(tmp_path):
     assert gaps.count(200) == len(gaps) - 1  # the one other gap: the new node's uptime starting again
 
 
+def test_the_board_joins_wifi_and_serves_the_host_link_with_its_key(tmp_path):
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]  # a free port (freed again for the board to take)
+    s.close()
+    (tmp_path / "wifi.json").write_text('{"ssid": "workshop", "password": "secret123"}')
+    (tmp_path / "host.key").write_text("ab" * 32 + "\n")
+    out = board_run(tmp_path, "wifi", '{"host_port": %d}' % port)
+    assert "master_board_run wifi: ok" in out, out
+
+
 @pytest.fixture(scope="module")
 def image(tmp_path_factory):
     for name in ("mpy-cross", "mpremote", "micropython"):
@@ -104,7 +117,7 @@ def figures():
 
 def test_the_whole_master_with_a_path_goal_loads_runs_and_stays_under_its_bound(figures):
     fig = figures
-    assert fig["modules"] == 14 and fig["path_n"] == MAX_POINTS and fig["ticks"] >= 250, fig
+    assert fig["modules"] == 18 and fig["path_n"] == MAX_POINTS and fig["ticks"] >= 250, fig
     assert fig["image_heap"] > 0 and fig["helper"] > 0
     assert fig["used_modules"] < fig["used_node"] < fig["used_built"] <= fig["used_peak"], fig
     assert fig["board_bytes"] <= HEAP_BOUND, fig
@@ -117,7 +130,7 @@ def test_the_whole_master_uses_at_most_18_kb_at_board_scale(figures):
 
 
 def test_the_slave_link_paths_do_not_allocate():
-    env = {"MICROPYPATH": "%s:%s" % (ROOT / "tests/upy", FIRMWARE)}
+    env = {"MICROPYPATH": "%s:%s:%s" % (ROOT / "tests/upy", FIRMWARE, ROOT)}  # (ROOT: sim/'s display fake)
     code, out = run([tool("micropython"), "-X", "heapsize=524288", str(ROOT / "tests/upy/heap_master.py"), "alloc"],
                     env)
     assert code == 0, out[-3000:]

@@ -238,6 +238,8 @@ class Uart0Line:
 
 def _serve_irqs():
     gpio.deliver()
+    while at and time.now_us() >= at[0][0]:
+        at.pop(0)[1]()  # a scheduled event of the test (a host connecting, reading)
 
 
 def _log_sleep(us):
@@ -250,6 +252,7 @@ log = []  # type: list[str]  # the board-only calls in order: "PWM(13, freq=1000
 cpu_hz = 80000000
 dupterm_slots = [None, "REPL"]  # main.c puts UART0 on slot 1 at every reset
 faults = {}  # type: dict[str, list]  # call name -> [us, exception]: that call raises once, at or after that time
+at = []  # type: list  # [(us, function)] in time order: each runs once, at the first clock read at or after it
 
 
 def fault(name):
@@ -264,7 +267,7 @@ def fault(name):
 def power_up(jumper=False, cut_at_us=-1, read_cost_us=0):
     """A reset: fresh pads, line, log and clock. jumper: GPIO16 held to GND; cut_at_us: when the clock ends the run
     with SystemExit; read_cost_us: time each clock read lets pass, for runs the test does not step (time.py)."""
-    global gpio, line, log, cpu_hz, dupterm_slots, faults
+    global gpio, line, log, cpu_hz, dupterm_slots, faults, at
     gpio = Gpio()
     gpio.gpio16 = 0 if jumper else 1
     line = Uart0Line()
@@ -272,6 +275,7 @@ def power_up(jumper=False, cut_at_us=-1, read_cost_us=0):
     cpu_hz = 80000000
     dupterm_slots = [None, "REPL"]
     faults = {}
+    at = []
     time.power_up(cut_at_us, read_cost_us)
     time.on_read = _serve_irqs
     time.on_sleep = _log_sleep

@@ -7,6 +7,9 @@
 #             with master.json (if any); prints the gaps between the HEARTBEATs it sends (its loop rate shows there).
 #   faults    a KeyboardInterrupt out of a UART read (a Ctrl-C still pending from before main.py turned it off):
 #             board.run() sends nothing for a second, builds the node again and goes on, never leaving main.py.
+#   wifi      wifi.json, host.key and master.json (host_port) in the directory: the station joins, the access point
+#             goes off, and a host connecting to 127.0.0.1:host_port (the unix port's real socket) gets HELLO with
+#             has_key 1, then the POSE stream it asks for.
 import sys
 
 import world
@@ -39,10 +42,11 @@ def heartbeats():
     return [v[0] for i, v in got if i == M.HEARTBEAT], [i for i, v in got]
 
 
-def run(cut_us, faults=None):
+def run(cut_us, faults=None, events=()):
     world.power_up(cut_at_us=cut_us, read_cost_us=50)  # nobody steps the passes: each clock read is 50 us
     if faults:
         world.faults.update(faults)
+    world.at.extend(events)
     try:
         boot_main()
     except SystemExit:  # the power cut
@@ -84,4 +88,45 @@ def faults():
           % (len(beats), k, len(beats) - k, gaps(beats)))
 
 
-{"escape": escape, "settings": settings, "faults": faults}[MODE]()
+def wifi():
+    import json
+    import socket
+
+    from common import host_messages as H
+
+    with open("master.json") as f:
+        port = json.load(f)["host_port"]
+    got = []
+    client = []
+
+    def on_frame(msg_id, seq, flags, body, n):
+        got.append(msg_id)
+
+    p = frame.Parser(on_frame, M.SCHEMAS, M.SIZES)
+
+    def connect():
+        s = socket.socket()
+        s.connect(socket.getaddrinfo("127.0.0.1", port)[0][-1])  # the listener's backlog takes it at once
+        s.setblocking(False)
+        client.append(s)
+
+    def read():
+        data = client[0].read(4096)
+        if data:
+            p.feed(bytearray(data))
+
+    def ask_stream():
+        read()
+        out = bytearray(frame.MAX_WIRE)
+        client[0].write(out[:frame.encode(H.STREAM, 0, bytes((10,)), 1, M.SCHEMAS[H.STREAM], out, 0)])
+
+    run(2100000, events=[(500000, connect), (1000000, ask_stream), (2000000, read)])
+    log = world.log
+    assert log == BOOT_LOG + ["WLAN(AP).active(False)", "WLAN(STA).active(True)",
+                              "WLAN(STA).connect('workshop', <9-char password>)"], log
+    assert got[0] == H.HELLO and p.rejected() == 0, (got, p.rejected())
+    assert got.count(H.POSE) >= 8, got  # 10 Hz for about a second
+    print("master_board_run wifi: ok; frames=%d pose=%d" % (len(got), got.count(H.POSE)))
+
+
+{"escape": escape, "settings": settings, "faults": faults, "wifi": wifi}[MODE]()
