@@ -11,8 +11,9 @@ from test_micropython import FIRMWARE, ROOT, run, tool
 sys.path.insert(0, str(ROOT / "tests" / "firmware"))
 from oled_rig import KNOWN, known, refreshed, scribble  # noqa: E402
 
-# unix-port bytes of the page's own objects (not the display's framebuffer): 2,656 measured
-PAGE_BOUND = 2800
+# unix-port bytes of the page's own objects (not the display's framebuffer): 3,008 measured here (2,944 with the
+# script's path relative: the heap's layout moves a few blocks with it)
+PAGE_BOUND = 3100
 
 
 def upy_page():
@@ -33,7 +34,7 @@ def test_the_stand_in_draws_the_real_framebufs_pixels_and_step_does_not_allocate
     real = re.search(r"oled_page scribble: ([0-9a-f]+)", out).group(1)
     assert binascii.unhexlify(real) == bytes(scribble(framebuf))
     m = re.search(r"oled_page alloc: ok lines=(\d+) pages=(\d+)", out)
-    assert m and int(m.group(1)) == 3 * 3 * 8 and int(m.group(2)) > 8, out
+    assert m and int(m.group(1)) == 3 * 3 * 16 and int(m.group(2)) > 16, out  # 16 half lines a refresh
     display, page = (int(v) for v in re.search(r"oled_page heap: display=(\d+) page=(\d+)", out).groups())
     scale = romfs.UNIX_PER_BOARD
     print("\nOLED heap, unix port -> board (/%.2f): page %d -> %.0f, display stand-in %d -> %.0f"

@@ -44,9 +44,10 @@ LOST_MS = 200  # ten telemetry frames missed
 _HEARTBEAT_TICKS = const(10)  # 5 Hz at 50 Hz
 # The host link's reads and the OLED's units of work run in passes that leave at least this much before the next
 # tick (board us; docs/cpu.md): a read with an HMAC check and a frame handled (late by a little if a frame needs
-# more: the tick is late, never skipped), and a display unit (a line drawn, or a page sent: up to 5.4 ms).
+# more: the tick is late, never skipped), and a display unit (half a line drawn, up to ~2.3 ms, or half a page sent,
+# ~2.1 ms central, ~3.1 ms pessimistic; docs/oled.md).
 _HOST_US = const(3000)
-_OLED_US = const(6000)
+_OLED_US = const(3000)
 
 
 class MasterNode:

@@ -1,11 +1,13 @@
-# The master's OLED status page: the node's state as 16 x 8 characters on an SSD1306 (128 x 64), drawn one line and
-# sent one page (8 pixel rows, 128 bytes) per call, so that no call holds the main loop for long (docs/oled.md).
+# The master's OLED status page: the node's state as 16 x 8 characters on an SSD1306 (128 x 64), composed and drawn
+# one half line (8 cells) and sent one half page (64 bytes) per call, so that no call holds the main loop for more
+# than ~2-3 ms of board time (docs/oled.md).
 #
 # The page's text is a bytearray of character codes, composed by integer formatting of its own (no str, no float
 # arithmetic: a float is read through struct into a fixed-point int, so nothing allocates on the unix port either);
-# only the cells that changed are drawn, and only the pages whose line changed are sent. A character is one blit of
-# its glyph, out of a strip drawn once by framebuf's text(), into a FrameBuffer over its row's page of the display's
-# framebuffer (which clips it to the cell). The display is the frozen `ssd1306` driver's SSD1306_I2C (a framebuf.FrameBuffer).
+# only the cells that changed are drawn, and only the half pages whose cells changed are sent. A character is one blit
+# of its glyph, out of a strip drawn once by framebuf's text(), into a FrameBuffer over its row's page of the
+# display's framebuffer (which clips it to the cell). The display is the frozen `ssd1306` driver's SSD1306_I2C (a
+# framebuf.FrameBuffer).
 import struct
 
 import framebuf
@@ -20,11 +22,15 @@ WIDTH = const(128)
 HEIGHT = const(64)
 COLS = const(16)
 ROWS = const(8)
+HALVES = const(16)  # half lines (8 cells) / half pages (64 bytes), row r's left one 2r, its right one 2r + 1
 PERIOD_MS = 500  # a refresh starts every 500 ms (2 Hz)
+MOVING_PERIOD_MS = 2000  # while the robot drives (node.mode RUNNING): a quarter of the display's CPU
 # what one step() did (the simulator charges each its cost: master_oled_line, master_oled_page)
 NOTHING = 0
-LINE = 1  # composed one line and drew its changed characters
-PAGE = 2  # sent one page to the display
+LINE = 1  # composed one half line and drew its changed characters
+PAGE = 2  # sent one half page to the display
+_RUNNING = const(3)  # node.mode while a goal is driven (MODES[3])
+_HALF = const(64)  # bytes (and pixel columns) of a half page
 # The characters the page can show (8 bytes of RAM each); any other code draws as '?'.
 GLYPHS = b" 0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZ-+./:%?"
 _UNKNOWN = const(43)  # index of '?' in GLYPHS
@@ -38,17 +44,23 @@ FAULTS = (b"NONE", b"SLAVE LOST", b"SLAVE FAILSAFE", b"SLAVE ESTOP", b"SLAVE RES
 # goal kinds as the planner and the host tools name them, shortened to 8 characters; others show as GOAL
 KINDS = (("point", b"POINT"), ("points", b"POINTS"), ("path", b"PATH"), ("circle", b"CIRCLE"),
          ("lemniscate", b"LEMNISC"), ("zigzag", b"ZIGZAG"))
+# each row is composed in two parts, columns 0 .. _SPLIT[row] - 1 with its left half (the first unit) and the rest
+# with its right half (the second), at a column no field crosses: 8 but for the fault's name (row 1, all of it in the
+# first) and the host's frames accepted (row 7: columns 5-9)
+_SPLIT = b"\x08\x10\x08\x08\x08\x08\x08\x0a"
 
 
 class StatusPage:
     """The status page on `fb` (a MONO_VLSB framebuf.FrameBuffer of 128 x 64 over its bytes `fb.buffer`, as
-    ssd1306.SSD1306_I2C is), sent by show_page(page) (page 0..7: fb.buffer[page * 128:(page + 1) * 128]).
-    step(node) does one unit of work a call."""
+    ssd1306.SSD1306_I2C is), sent by show_half(h) (h 0..15: fb.buffer[64 * h:64 * (h + 1)], page h // 2, columns
+    64 * (h % 2) ..). step(node) does one unit of work a call. A refresh starts every period_ms, every
+    moving_period_ms while node.mode is RUNNING."""
 
-    def __init__(self, fb, show_page, period_ms=PERIOD_MS):
+    def __init__(self, fb, show_half, period_ms=PERIOD_MS, moving_period_ms=MOVING_PERIOD_MS):
         self.fb = fb
-        self.show_page = show_page
+        self.show_half = show_half
         self.period_ms = period_ms
+        self.moving_period_ms = moving_period_ms
         n = len(GLYPHS)
         # the glyphs one above the other (8 wide, 8 * n high: band i is glyph i's 8 columns), and one FrameBuffer
         # per text row over its page of fb's bytes: a blit from the strip into a row is clipped to that row's 8 pixel
@@ -74,81 +86,80 @@ class StatusPage:
         self._goal = None  # the goal whose kind _kind holds
         self._kind = b""
         fb.fill(0)
-        self._row = -1  # the line to compose next (-1: waiting for the next refresh)
-        self._send = False  # the page of _row is due before the next line
-        self._dirty = 0xFF  # pages to send even if their line did not change: all, the first time
-        self._due = 0
+        self._half = -1  # the half line to compose next (-1: waiting for the next refresh)
+        self._send = False  # the half page of _half is due before the next half line
+        self._dirty = 0xFFFF  # half pages to send even if their cells did not change: all, the first time
+        self._start = 0  # ms, when the last refresh started
         self._started = False
         self.refreshes = 0
 
     def step(self, node):
-        """At most one unit of work: NOTHING, LINE (one line composed, its changed cells drawn) or PAGE (one page
-        sent). A refresh is 8 LINEs, each followed by the PAGE of that line when it changed."""
-        row = self._row
-        if row < 0:
+        """At most one unit of work: NOTHING, LINE (one half line composed, its changed cells drawn: 8 at most) or
+        PAGE (one half page sent). A refresh is 16 LINEs, each followed by the PAGE of that half when it changed."""
+        h = self._half
+        if h < 0:
             clock = node.clock
             now = clock.ticks_ms()
-            if self._started and clock.ticks_diff(self._due, now) > 0:
-                return NOTHING
-            due = clock.ticks_add(self._due, self.period_ms)
-            if not self._started or clock.ticks_diff(due, now) <= 0:  # a whole period late: from now on
-                due = clock.ticks_add(now, self.period_ms)
-            self._started = True
-            self._due = due
-            row = 0
-            self._row = 0
+            if self._started:
+                wait = self.moving_period_ms if node.mode == _RUNNING else self.period_ms
+                late = clock.ticks_diff(now, self._start) - wait
+                if late < 0:
+                    return NOTHING
+                # in phase unless a whole period late: then from now on
+                self._start = clock.ticks_add(self._start, wait) if late < wait else now
+            else:
+                self._started = True
+                self._start = now
+            h = 0
+            self._half = 0
         if self._send:
             self._send = False
-            self.show_page(row)
-            self._dirty &= ~(1 << row)
-            self._next(row)
+            self.show_half(h)
+            self._dirty &= ~(1 << h)
+            self._next(h)
             return PAGE
-        if self._compose(node, row) or (self._dirty >> row) & 1:
+        if self._line(node, h) or (self._dirty >> h) & 1:
             self._send = True
         else:
-            self._next(row)
+            self._next(h)
         return LINE
 
-    def _next(self, row):
-        if row >= ROWS - 1:
-            self._row = -1
+    def _next(self, h):
+        if h >= HALVES - 1:
+            self._half = -1
             self.refreshes += 1
         else:
-            self._row = row + 1
+            self._half = h + 1
+
+    def _line(self, node, h):
+        """Half line h: its part of the line composed, its changed cells drawn. Returns True if any changed."""
+        row = h >> 1
+        if h & 1:
+            if _SPLIT[row] < COLS:
+                self._compose_right(node, row)
+        else:
+            self._compose_left(node, row)
+        return self._draw(row, 8 * (h & 1))
 
     # drawing --------------------------------------------------------------------------------------------------
 
-    def _compose(self, node, row):
-        """Line `row` of the page into self.line, then its changed cells into text and fb. Returns True if any
-        changed."""
+    def _compose_left(self, node, row):
+        """Columns 0 .. _SPLIT[row] - 1 of line `row` into self.line."""
         line = self.line
         i = 0
-        while i < COLS:
+        n = _SPLIT[row]
+        while i < n:
             line[i] = _SPACE
             i += 1
         if row == 0:
             self._put(0, MODES[node.mode] if 0 <= node.mode < len(MODES) else b"?")
-            goal = node.goal
-            if goal is not None:
-                if goal is not self._goal:
-                    self._goal = goal
-                    self._kind = b"GOAL"
-                    k = 0
-                    while k < len(KINDS):
-                        if KINDS[k][0] == goal.kind:
-                            self._kind = KINDS[k][1]
-                        k += 1
-                self._put(8, self._kind)
         elif row == 1:
             self._put(0, b"F")
             f = node.fault
             self._put(2, FAULTS[f] if 0 <= f < len(FAULTS) else b"?")
         elif row == 2:
-            o = node.odometry
             line[0] = 88  # X
-            self._length(7, o.x)
-            line[8] = 89  # Y
-            self._length(15, o.y)
+            self._length(7, node.odometry.x)
         elif row == 3:
             line[0] = 72  # H, degrees
             d = self._fixed(node.odometry.theta, 36669, 6)  # 10 x 180 / pi = 572.958 ~ 36669 / 64
@@ -159,18 +170,10 @@ class StatusPage:
                 if d > 1800:
                     d -= 3600
                 self._number(7, d, 1)
-            goal = node.goal
-            if goal is not None:  # legs done / legs in all (goal.progress(), read without its tuple)
-                line[8] = 71  # G
-                c = self._number(16, _clip(len(goal.legs), 999), 0)
-                line[c - 1] = 47  # /
-                self._number(c - 1, _clip(goal.i, 999), 0)
-        elif row == 4 or row == 5:
-            w = row - 4  # 0 left, 1 right: rad/s commanded, then measured by the slave
+        elif row == 4 or row == 5:  # the wheel's rad/s commanded (then measured by the slave: the right half)
             line[0] = 87  # W
-            line[1] = 76 if w == 0 else 82  # L, R
-            self._speed(8, node._wheels[w])
-            self._speed(16, node.link.speed[w])
+            line[1] = 76 if row == 4 else 82  # L, R
+            self._speed(8, node._wheels[row - 4])
         elif row == 6:
             link = node.link
             line[0] = 83  # S
@@ -179,8 +182,6 @@ class StatusPage:
             else:
                 self._number(6, _clip(link.age_ms(), 9999), 0)
                 self._put(6, b"MS")
-                line[9] = 76  # L: frames lost
-                self._number(16, _clip(link.frames_lost, 999999), 0)
         else:
             host = getattr(node, "host", None)
             line[0] = 72  # H
@@ -192,26 +193,65 @@ class StatusPage:
                     line[2] = 67  # C
                 line[4] = 65  # A: frames accepted
                 self._number(10, _clip(host.frames, 99999), 0)
-                line[11] = 82  # R: refused
-                self._number(16, _clip(host.refused, 9999), 0)
-        return self._draw(row)
 
-    def _draw(self, row):
+    def _compose_right(self, node, row):
+        """Columns _SPLIT[row] .. 15 of line `row` (row 1's are none) into self.line."""
+        line = self.line
+        i = _SPLIT[row]
+        while i < COLS:
+            line[i] = _SPACE
+            i += 1
+        if row == 0:
+            goal = node.goal
+            if goal is not None:
+                if goal is not self._goal:
+                    self._goal = goal
+                    self._kind = b"GOAL"
+                    k = 0
+                    while k < len(KINDS):
+                        if KINDS[k][0] == goal.kind:
+                            self._kind = KINDS[k][1]
+                        k += 1
+                self._put(8, self._kind)
+        elif row == 2:
+            line[8] = 89  # Y
+            self._length(15, node.odometry.y)
+        elif row == 3:
+            goal = node.goal
+            if goal is not None:  # legs done / legs in all (goal.progress(), read without its tuple)
+                line[8] = 71  # G
+                c = self._number(16, _clip(len(goal.legs), 999), 0)
+                line[c - 1] = 47  # /
+                self._number(c - 1, _clip(goal.i, 999), 0)
+        elif row == 4 or row == 5:
+            self._speed(16, node.link.speed[row - 4])
+        elif row == 6:
+            link = node.link
+            if link.mode >= 0:
+                line[9] = 76  # L: frames lost
+                self._number(16, _clip(link.frames_lost, 999999), 0)
+        elif getattr(node, "host", None) is not None:  # row 7
+            line[11] = 82  # R: refused
+            self._number(16, _clip(node.host.refused, 9999), 0)
+
+    def _draw(self, row, col):
+        """The changed cells of columns col .. col + 7 of self.line into text and fb. Returns True if any changed."""
         line = self.line
         text = self.text
         glyph = self._glyph
         strip = self._strip
         dst = self._rows[row]  # (dst.blit(...) below is a method call; taking dst.blit would build a bound method)
-        base = row * COLS
+        t = row * COLS + col
+        end = col + 8
         changed = False
-        i = 0
-        while i < COLS:
-            c = line[i]
-            if c != text[base + i]:
-                text[base + i] = c
-                dst.blit(strip, 8 * i, -8 * (glyph[c - 32] if 32 <= c < 128 else _UNKNOWN))
+        while col < end:
+            c = line[col]
+            if c != text[t]:
+                text[t] = c
+                dst.blit(strip, 8 * col, -8 * (glyph[c - 32] if 32 <= c < 128 else _UNKNOWN))
                 changed = True
-            i += 1
+            col += 1
+            t += 1
         return changed
 
     # formatting (into self.line) -------------------------------------------------------------------------------
@@ -304,25 +344,32 @@ def _clip(n, top):
 
 
 class I2cPages:
-    """show_page for an SSD1306 on I2C: page p of `buffer` in one write of 129 bytes (the data control byte, then
-    the page's 128), after one write of 7 that points the display's RAM at it (a command stream: control byte 0x00,
-    then SET_COL_ADDR 0 127, SET_PAGE_ADDR p p, as the driver's show() sets them for the whole screen). Allocation-free:
-    the buffer lists are made here."""
+    """show_half for an SSD1306 on I2C: half page h of `buffer` (64 bytes, page h // 2, columns 64 * (h % 2) ..) in
+    one write of 65 bytes (the data control byte, then the 64), after one write of 7 that points the display's RAM at
+    it (a command stream: control byte 0x00, then SET_COL_ADDR 0 63 or 64 127, SET_PAGE_ADDR p p). Allocation-free:
+    the command, the views and the buffer list are made here."""
 
     def __init__(self, i2c, addr, buffer):
         self.addr = addr
         self._writeto = i2c.writeto
         self._writevto = i2c.writevto
-        self._cmd = bytearray(b"\x00\x21\x00\x7f\x22\x00\x00")
+        self._cmd = bytearray(b"\x00\x21\x00\x3f\x22\x00\x00")
         mv = memoryview(buffer)
-        self._vecs = [(b"\x40", mv[p * WIDTH:(p + 1) * WIDTH]) for p in range(ROWS)]
+        self._halves = [mv[h * _HALF:(h + 1) * _HALF] for h in range(HALVES)]
+        self._vec = [b"\x40", None]  # (the control byte, then the half's view)
 
-    def show(self, page):
+    def show(self, h):
         cmd = self._cmd
-        cmd[5] = page
-        cmd[6] = page
+        c = (h & 1) * _HALF
+        cmd[2] = c
+        cmd[3] = c + _HALF - 1
+        p = h >> 1
+        cmd[5] = p
+        cmd[6] = p
+        vec = self._vec
+        vec[1] = self._halves[h]
         self._writeto(self.addr, cmd)
-        self._writevto(self.addr, self._vecs[page])
+        self._writevto(self.addr, vec)
 
 
 def build(display, i2c):

@@ -732,10 +732,10 @@ class _OledNode:
 def oled_paths(out, detail):
     """master_oled_line: the OLED status page's dearest LINE unit, one half line (h 0..15: row h // 2, columns
     8 * (h % 2) ..) composed and all 8 of its cells drawn (every cell changed: the text they are compared with is
-    cleared first, that clearing timed apart and taken out), each of the 16 in detail (master_oled_line_<h>; the
-    right halves of rows 1 and 7 only draw: their line is composed with the left half); master_oled_page: the Python
-    side of one half page sent, I2cPages.show on a bus of Python stubs (the wire, and SoftI2C's C, are
-    master_oled_i2c: ddr.cpucal.OLED_PAGE_I2C_US)."""
+    cleared first, that clearing timed apart and taken out), each of the 16 in detail (master_oled_line_<h>; row 1's
+    right half only draws: its line is composed whole with the left half); master_oled_page: the Python side of one
+    half page sent, I2cPages.show on a bus of Python stubs (the wire, and SoftI2C's C, are master_oled_i2c:
+    ddr.cpucal.OLED_PAGE_I2C_US)."""
     from master import goal as mgoal
     from master import oled
     from sim import oled_display as D
@@ -750,7 +750,7 @@ def oled_paths(out, detail):
     blank = bytes(8)
     unit = page._line
     per = []
-    for h in range(oled.HALVES):  # in order: a right half of rows 1 and 7 draws the line its left half composed
+    for h in range(oled.HALVES):  # in order: row 1's right half draws the line its left half composed
         cells = text[8 * h:8 * h + 8]
 
         def cleared(n, _):

@@ -24,12 +24,13 @@ FLOAT_PATHS = ("tick", "master_tick_p", "master_tick_pd", "master_tick_pursuit",
 # Not measurable off the board: a settings write (LittleFS on the ESP8266's SPI flash: a 4 KB sector erase is
 # typically 30-50 ms; the write and the rename add a few ms). No callback runs meanwhile (flash cache off).
 STORE_SAVE_US = {"central": 40000.0, "pessimistic": 80000.0}
-# Not measurable off the board either: the wire time of one OLED page (master/oled.py's I2cPages.show, SoftI2C at
-# 400 kHz): two transactions, the address and 7 command bytes, the address and 129 data bytes, 138 bytes of 9 bits
-# (8 and the ACK) = 1242 bit times, 3.1 ms at 400 kHz. SoftI2C bit-bangs it in C with a 1 us half-bit delay
-# (500000 / freq, an integer) plus the GPIO writes around it: central 3.4 ms (~365 kHz, START/STOP and the byte loop
-# included); pessimistic 5.0 ms (~250 kHz). No callback runs meanwhile (the C loop never returns to the VM).
-OLED_PAGE_I2C_US = {"central": 3400.0, "pessimistic": 5000.0}
+# Not measurable off the board either: the wire time of one OLED half page (master/oled.py's I2cPages.show, SoftI2C
+# at 400 kHz): two transactions, the address and 7 command bytes, the address and 65 data bytes (the control byte and
+# 64), 74 bytes of 9 bits (8 and the ACK) = 666 bit times, 1.67 ms at 400 kHz. SoftI2C bit-bangs it in C with a 1 us
+# half-bit delay (500000 / freq, an integer) plus the GPIO writes around it: the effective rates a whole page (1242
+# bit times) was assumed at, ~365 kHz (3.4 ms, START/STOP and the byte loop included) central and ~250 kHz (5.0 ms)
+# pessimistic, give 1.82 and 2.68 ms. No callback runs meanwhile (the C loop never returns to the VM).
+OLED_PAGE_I2C_US = {"central": 1820.0, "pessimistic": 2680.0}
 HEAPSIZE = "256k"
 
 

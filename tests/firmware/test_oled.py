@@ -1,6 +1,7 @@
 # The master's OLED status page (master/oled.py): the characters of known states, fields clipped rather than
-# overflowing, one unit of work per step, only changed pages sent, the refresh period, the pixels as framebuf's
-# text() draws them, what reaches the display, and no display at all.
+# overflowing, one unit of work per step (a half line: 8 cells at most; a half page), only changed half pages sent,
+# the refresh period (and the longer one while the robot drives), the pixels as framebuf's text() draws them, what
+# reaches the display, and no display at all.
 from oled_rig import D, G, Host, Node, known, page_text, refreshed
 from master import oled
 from sim.hal import SimClock
@@ -74,36 +75,70 @@ def test_small_and_negative_numbers():
     assert page_text(p)[2] == b"X 10.0M Y -100M "
 
 
-def test_one_unit_per_step_and_only_the_changed_pages_are_sent():
+def run_refresh(page, n):
+    """The units of one whole refresh (the first must start it)."""
+    units = [page.step(n)]
+    while page._half >= 0:
+        units.append(page.step(n))
+    return units
+
+
+def test_one_unit_per_step_and_only_the_changed_half_pages_are_sent():
     n = known("running")
     sent = []
-    page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), sent.append)
-    units = [page.step(n) for _ in range(18)]
-    # the first refresh sends every page (the display's RAM is not known): a line, then its page, 8 times
-    assert units == [oled.LINE, oled.PAGE] * 8 + [oled.NOTHING] * 2 and sent == list(range(8))
+    page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), sent.append, moving_period_ms=500)
+    units = [page.step(n) for _ in range(34)]
+    # the first refresh sends every half page (the display's RAM is not known): a half line, then its half page
+    assert units == [oled.LINE, oled.PAGE] * 16 + [oled.NOTHING] * 2 and sent == list(range(16))
     n.clock.advance_to(n.clock.now_us + 500000)
     n.link.heard_ms = n.clock.ticks_ms() - 20  # (the slave's age as it was)
-    units = [page.step(n) for _ in range(10)]
-    assert units == [oled.LINE] * 8 + [oled.NOTHING] * 2 and sent == list(range(8))  # nothing changed
+    units = [page.step(n) for _ in range(18)]
+    assert units == [oled.LINE] * 16 + [oled.NOTHING] * 2 and sent == list(range(16))  # nothing changed
     n.clock.advance_to(n.clock.now_us + 500000)
     n.link.heard_ms = n.clock.ticks_ms() - 20
-    n.link.speed[1] = -1.0  # row 5
-    n.goal.i = 3  # row 3
-    units = [page.step(n) for _ in range(11)]
-    assert units == [oled.LINE] * 4 + [oled.PAGE] + [oled.LINE] * 2 + [oled.PAGE] + [oled.LINE] * 2 + [oled.NOTHING]
-    assert sent[8:] == [3, 5] and page.refreshes == 3
+    n.link.speed[1] = -1.0  # row 5, right half (11)
+    n.goal.i = 3  # row 3, right half (7)
+    n.odometry.x = 1.5  # row 2, left half (4)
+    units = [page.step(n) for _ in range(20)]
+    L, P = oled.LINE, oled.PAGE
+    assert units == [L] * 5 + [P] + [L] * 3 + [P] + [L] * 4 + [P] + [L] * 4 + [oled.NOTHING]
+    assert sent[16:] == [4, 7, 11] and page.refreshes == 3
+    n.clock.advance_to(n.clock.now_us + 500000)
+    n.link.heard_ms = n.clock.ticks_ms() - 20
+    n.fault = 2  # row 1 (composed whole with its left half): "F SLAVE FAILSAFE", both halves changed
+    run_refresh(page, n)
+    n.clock.advance_to(n.clock.now_us + 500000)
+    n.link.heard_ms = n.clock.ticks_ms() - 20
+    n.fault = 3  # "F SLAVE ESTOP": only the right half differs
+    run_refresh(page, n)
+    assert sent[19:] == [2, 3, 3] and page_text(page)[1] == b"F SLAVE ESTOP   "
+
+
+def test_a_line_unit_draws_at_most_8_cells_all_in_its_half():
+    for state in ("running", "extremes", "fault"):
+        n = known(state)
+        page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), lambda h: None)
+        drawn = []
+        while not page.refreshes:
+            text, pixels = bytes(page.text), bytes(page.fb.buffer)
+            h = page._half if page._half >= 0 else 0
+            if page.step(n) != oled.LINE:
+                continue
+            cells = [i for i in range(128) if page.text[i] != text[i]]
+            changed = [i for i in range(1024) if page.fb.buffer[i] != pixels[i]]
+            assert all(8 * h <= i < 8 * h + 8 for i in cells), (state, h, cells)  # half line h: cells 8h .. 8h + 7
+            assert all(64 * h <= i < 64 * h + 64 for i in changed), (state, h)  # its 64 bytes of half page h
+            drawn.append(len(cells))
+        assert len(drawn) == 16 and max(drawn) <= 8 and sum(drawn) > 16, (state, drawn)
 
 
 def test_the_refresh_starts_every_period_and_a_late_one_starts_again_from_now():
     n = Node(SimClock(0))
-    page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), lambda p: None, period_ms=500)
+    page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), lambda h: None, period_ms=500)
 
     def refresh_at(ms):
         n.clock.advance_to(ms * 1000)
-        first = page.step(n)
-        while page._row >= 0:
-            page.step(n)
-        return first
+        return run_refresh(page, n)[0]
 
     assert refresh_at(0) == oled.LINE  # at once
     assert refresh_at(499) == oled.NOTHING
@@ -114,6 +149,44 @@ def test_the_refresh_starts_every_period_and_a_late_one_starts_again_from_now():
     assert refresh_at(3200) == oled.LINE  # late by more than a period: the next one 500 ms from now
     assert refresh_at(3500) == oled.NOTHING and refresh_at(3699) == oled.NOTHING and refresh_at(3700) == oled.LINE
     assert page.refreshes == 7
+
+
+def test_while_the_robot_drives_the_refresh_comes_every_moving_period():
+    n = Node(SimClock(0))
+    page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), lambda h: None, period_ms=500,
+                           moving_period_ms=2000)
+    assert (page.period_ms, page.moving_period_ms) == (500, 2000)
+    assert oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), None).moving_period_ms == 2000  # the default
+
+    def refresh_at(ms):
+        n.clock.advance_to(ms * 1000)
+        return run_refresh(page, n)[0]
+
+    n.mode = 3  # RUNNING
+    assert refresh_at(0) == oled.LINE
+    assert refresh_at(500) == oled.NOTHING and refresh_at(1999) == oled.NOTHING
+    assert refresh_at(2000) == oled.LINE
+    assert refresh_at(3999) == oled.NOTHING and refresh_at(4000) == oled.LINE and page.refreshes == 3
+    n.mode = 2  # ARMED: the goal done, the short period again, counted from the last refresh's start
+    assert refresh_at(4499) == oled.NOTHING and refresh_at(4500) == oled.LINE and page.refreshes == 4
+    assert refresh_at(5000) == oled.LINE
+    n.mode = 3  # driving again: 2000 ms after the last start
+    assert refresh_at(5500) == oled.NOTHING and refresh_at(6999) == oled.NOTHING and refresh_at(7000) == oled.LINE
+    n.mode = 1
+    assert refresh_at(7600) == oled.LINE  # stopped 600 ms after the last start: at once, in phase (7500)
+    assert refresh_at(7999) == oled.NOTHING and refresh_at(8000) == oled.LINE and page.refreshes == 8
+    # over 8 s of 20 ms passes with a unit each, the display starts a quarter of the refreshes while it drives
+    starts = {}
+    for mode in (1, 3):
+        n.mode = mode
+        starts[mode] = []
+        t0 = n.clock.ticks_ms() + 8000  # (a whole period after the last start: from then on)
+        for ms in range(t0, t0 + 8000, 20):
+            n.clock.advance_to(ms * 1000)
+            idle = page._half < 0
+            if page.step(n) != oled.NOTHING and idle:
+                starts[mode].append(ms - t0)
+    assert starts[1] == list(range(0, 8000, 500)) and starts[3] == [0, 2000, 4000, 6000]
 
 
 def test_the_pixels_are_those_text_draws_and_the_display_gets_them():
@@ -127,15 +200,26 @@ def test_the_pixels_are_those_text_draws_and_the_display_gets_them():
         for row, line in enumerate(page_text(page)):
             f.text(line, 0, 8 * row, 1)
         assert bytes(page.fb.buffer) == bytes(ref), state
-        assert bytes(bus.ram) == bytes(ref), state  # the panel: every page arrived where it belongs
+        assert bytes(bus.ram) == bytes(ref), state  # the panel: every half page arrived where it belongs
 
 
-def test_a_page_is_two_writes_of_7_and_129_bytes():
+def test_a_half_page_is_two_writes_of_7_and_65_bytes_to_its_place():
     bus = D.SimI2c()
     page = oled.build(D.SimDisplay, bus)
+    for i in range(1024):
+        page.fb.buffer[i] = 1 + i % 255  # (no zero)
     w, b = bus.writes, bus.bytes
-    page.show_page(5)
-    assert (bus.writes - w, bus.bytes - b) == (2, 7 + 129)
+    page.show_half(11)  # page 5, columns 64..127
+    assert (bus.writes - w, bus.bytes - b) == (2, 7 + 65)
+    want = bytearray(1024)
+    want[704:768] = page.fb.buffer[704:768]
+    assert bus.ram == want
+    page.show_half(4)  # page 2, columns 0..63: right after a right half (the pointer moved on to page 6)
+    want[256:320] = page.fb.buffer[256:320]
+    assert bus.ram == want
+    for h in range(16):
+        page.show_half(h)
+    assert bytes(bus.ram) == bytes(page.fb.buffer)
 
 
 def test_no_display_no_page():
@@ -150,8 +234,9 @@ def test_a_changed_goal_is_named_again():
     page = refreshed(n)
     assert page_text(page)[0] == b"RUNNING POINT   "
     n.goal = G.Goal("lemniscate", [0, 1])
-    n.clock.advance_to(n.clock.now_us + 500000)
+    n.clock.advance_to(n.clock.now_us + 2000000)  # (RUNNING: the moving period)
     page.step(n)
+    page.step(n)  # (the kind is the right half: the second unit)
     assert page_text(page)[0] == b"RUNNING LEMNISC "
     n.host = Host()
     assert Host().clients == 0

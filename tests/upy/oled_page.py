@@ -23,7 +23,7 @@ print("oled_page heap: display=%d page=%d" % (free0 - free1, free1 - free2))
 
 
 # step() under heap_lock, after construction: three refreshes of every known state in turn (a goal changing kind,
-# the host link appearing and going)
+# the host link appearing and going; "running" on the moving period)
 def locked(page, nodes, units):
     micropython.heap_lock()
     try:
