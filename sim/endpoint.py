@@ -227,3 +227,67 @@ class TcpSlaveEndpoint:
         if self.conn is not None:
             self.conn.close()
         self.listener.close()
+
+
+class UartTap:
+    """A read-only pty that carries a copy of every frame both boards write on their UART (for `ddr monitor`):
+    each send() is one whole frame, so the two directions interleave frame by frame. Nothing typed into it reaches
+    the boards (the master holds the slave's only receiving UART). Bytes the pty has no room for are dropped."""
+
+    def __init__(self, *lines):
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        fl = fcntl.fcntl(self._master, fcntl.F_GETFL)
+        fcntl.fcntl(self._master, fcntl.F_SETFL, fl | os.O_NONBLOCK)
+        self.path = os.ttyname(self._slave)
+        self.dropped = 0
+        for line in lines:
+            self._wrap(line)
+
+    def _wrap(self, line):
+        send = line.send
+
+        def tapped(data, t_us):
+            send(data, t_us)
+            try:
+                n = os.write(self._master, bytes(data))
+            except OSError:  # full (BlockingIOError), or nobody has it open (EIO)
+                n = 0
+            self.dropped += len(data) - n
+
+        line.send = tapped
+
+    def drain(self):
+        """What was typed into the pty: read and thrown away, so the pty's input never fills."""
+        try:
+            while os.read(self._master, 4096):
+                pass
+        except OSError:
+            pass
+
+    def close(self):
+        for fd in (self._master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
+class OledPng:
+    """The simulated master's OLED panel (its SSD1306's RAM) written as a PNG whenever it changed."""
+
+    def __init__(self, path, i2c):
+        from sim import oled_display
+
+        self.path = path
+        self.i2c = i2c
+        self._png = oled_display.write_png
+        self._last = None
+        self.writes = 0
+
+    def update(self, robot=None):
+        ram = bytes(self.i2c.ram)
+        if ram != self._last:
+            self._last = ram
+            self._png(self.path, ram)
+            self.writes += 1

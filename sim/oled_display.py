@@ -158,6 +158,7 @@ def write_png(path, ram, scale=PNG_SCALE):
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        os.chmod(tmp, 0o644)  # (mkstemp's file is owner-only: a picture is for anyone to look at)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -673,11 +673,18 @@ def build_parser():
     p = argparse.ArgumentParser(prog="ddr", description="Host tools for the two-ESP8266 differential-drive robot.")
     sub = p.add_subparsers(dest="command", required=True)
 
-    sim = sub.add_parser("sim", help="run the simulated robot").add_subparsers(dest="sim_command", required=True)
+    sim = sub.add_parser("sim", help="run the simulated robot", description="The simulated slave and robot (the "
+                         "boards' own firmware on simulated hardware): runs, comparisons, campaigns and a robot to "
+                         "connect to.", epilog="examples:\n  ddr sim demo\n  ddr sim run zigzag --plot zz.png"
+                         ).add_subparsers(dest="sim_command", required=True)
     run = sim.add_parser("run", help="run one scenario on the simulated robot (both boards) or slave",
                          description="Robot scenarios (both boards' firmware, the master following a goal): point, "
                          "points, circle, lemniscate, zigzag, path. Velocity-loop scenarios (the slave alone): "
-                         "velocity-step, windup. Example: ddr sim run zigzag --awc static --plot zz.png")
+                         "velocity-step, windup. Prints the metrics as a table (or --json), and writes the trace "
+                         "(--csv) and a plot (--plot) only if the whole run succeeds.",
+                         epilog="examples:\n  ddr sim run zigzag --awc static --plot zz.png\n"
+                         "  ddr sim run velocity-step --model model.json --gains gains.json --json\n"
+                         "  ddr sim run point --goal -1,0.5 --csv point.csv")
     run.add_argument("scenario", help="point, points, circle, lemniscate, zigzag, path, velocity-step or windup")
     run.add_argument("--goal", metavar="X_M,Y_M[,HEADING_RAD]", help="point: where to go (default 1,0)")
     run.add_argument("--file", metavar="WAYPOINTS.csv", help="path / points: waypoints (x_m,y_m[,v_m_s])")
@@ -695,7 +702,8 @@ def build_parser():
     run.add_argument("--w-max", type=POSITIVE, help="robot scenarios: the master's wheel-speed bound, rad/s (default: "
                      "the slave's rated 40, or what the motor model reaches at full duty where lower; above that "
                      "the position loop asks for more than the wheels give, the anti-windup's regime)")
-    run.add_argument("--target", type=FINITE, help="velocity-step target, rad/s (default 45)")
+    run.add_argument("--target", type=FINITE, help="velocity-step target, rad/s, non-zero and within the motors' "
+                     "bound (default 45; the placeholder motor's bound is 50)")
     run.add_argument("--awc", choices=AWC_CHOICES, default="static", help="anti-windup (default static)")
     run.add_argument("--decode", type=int, choices=(1, 2, 4), help="encoder decode mode (default: firmware's)")
     run.add_argument("--estimator", choices=("pll", "ma"), help="speed estimator (default: firmware's)")
@@ -708,30 +716,38 @@ def build_parser():
     run.add_argument("--no-hint", action="store_true", help="always read the direction from the channels")
     run.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (from ddr sysid)")
     run.add_argument("--gains", metavar="GAINS.json", help="PI and AWC gains (from ddr tune)")
-    run.add_argument("--seed", type=SEED, default=0)
+    run.add_argument("--seed", type=SEED, default=0, help="simulation seed: the same seed gives the same run")
     run.add_argument("--cpu", choices=("central", "pessimistic"), default="central",
                      help="end of the board's CPU calibration (default central, docs/cpu.md)")
     run.add_argument("--cpu-factor", type=POSITIVE, default=1.0, help="scale every firmware CPU cost (default 1)")
     run.add_argument("--json", action="store_true", help="print one JSON object")
-    run.add_argument("--csv", metavar="PATH", help="write the trace as telemetry CSV")
-    run.add_argument("--plot", metavar="PNG", help="write a plot")
+    run.add_argument("--csv", metavar="FILE.csv", help="write the trace as telemetry CSV (BRIEF section 7 columns, "
+                     "rad/s, duty, counts)")
+    run.add_argument("--plot", metavar="FILE.png", help="write a plot of both wheels' speeds and duties (robot "
+                     "scenarios: the path too); the format from the suffix: .png, .pdf, .svg")
     run.set_defaults(func=cmd_sim_run)
 
     demo = sim.add_parser("demo", help="the zig-zag with no AWC, clamping and static AWC side by side",
                           description="The default simulated demo (make sim): both boards follow a zig-zag with each "
-                          "anti-windup variant; prints the metrics and writes OUT/zigzag.png and OUT/zigzag.json.")
+                          "anti-windup variant; prints the metrics and writes FOLDER/zigzag.png and "
+                          "FOLDER/zigzag.json (about 10 s).",
+                          epilog="example:\n  ddr sim demo --out-dir results")
     demo.add_argument("--out-dir", "--out", dest="out_dir", default=".", metavar="FOLDER", action=_Renamed,
                       help="folder for zigzag.png and zigzag.json, made if missing (--out: the old spelling, kept "
                       "for one release)")
     demo.add_argument("--corner-deg", type=POSITIVE, default=90.0, help="turn at each corner, degrees (default 90)")
-    demo.add_argument("--controller", choices=("p", "pd", "pursuit", "kanayama"), help="path follower")
+    demo.add_argument("--controller", choices=("p", "pd", "pursuit", "kanayama"),
+                      help="master's path follower (default: the master's, pursuit)")
     demo.add_argument("--seed", type=SEED, default=0, help="simulation seed (default 0)")
     demo.set_defaults(func=cmd_sim_demo)
 
     cmp_ = sim.add_parser("compare", help="a robot scenario with every AWC variant and controller, one table",
                           description="Runs SCENARIO with no AWC, clamping and static AWC under each path follower "
-                          "(or the one --controller names). Example: ddr sim compare lemniscate")
-    cmp_.add_argument("scenario", choices=("point", "points", "circle", "lemniscate", "zigzag", "path"))
+                          "(or the one --controller names) and prints one table (or --json).",
+                          epilog="examples:\n  ddr sim compare lemniscate\n"
+                          "  ddr sim compare zigzag --controller pursuit --w-max 30")
+    cmp_.add_argument("scenario", choices=("point", "points", "circle", "lemniscate", "zigzag", "path"),
+                      help="the robot scenario, as for sim run")
     for a, kw in (("--goal", {"metavar": "X_M,Y_M[,HEADING_RAD]"}), ("--file", {"metavar": "WAYPOINTS.csv"}),
                   ("--corner-deg", {"type": POSITIVE}), ("--radius", {"type": POSITIVE}),
                   ("--size", {"type": POSITIVE})):
@@ -741,19 +757,26 @@ def build_parser():
     cmp_.add_argument("--radius-mismatch", type=FINITE, default=0.0, metavar="FRACTION", help="as for sim run")
     cmp_.add_argument("--model", metavar="MODEL.json", help="motor model to simulate (from ddr sysid)")
     cmp_.add_argument("--controller", choices=("p", "pd", "pursuit", "kanayama"), help="only this follower")
-    cmp_.add_argument("--seed", type=SEED, default=0)
-    cmp_.add_argument("--json", action="store_true", help="print a JSON list")
+    cmp_.add_argument("--seed", type=SEED, default=0, help="simulation seed: the same seed gives the same run")
+    cmp_.add_argument("--json", action="store_true", help="print a JSON list, one object a run")
     cmp_.set_defaults(func=cmd_sim_compare, cpu="central", cpu_factor=1.0, gains=None, decode=None,
                       estimator=None, ma_window=None, pll_bandwidth=None, loop_hz=None, no_hint=False, kp=None,
                       ki=None, awc_gain=None)
 
-    enc = sim.add_parser("encoders", help="counts lost per decode mode and speed under the IRQ model")
+    enc = sim.add_parser("encoders", help="counts lost per decode mode and speed under the IRQ model",
+                         description="Both wheels open loop at each speed, per decode mode (x4, x2, x1), through the "
+                         "ESP8266's IRQ model at the pessimistic end of the CPU calibration: the count error, "
+                         "dropped IRQs and callback CPU, and the finest mode that loses nothing up to 1.1 x the "
+                         "rated speed (docs/encoders.md). About 20 s at the default duration.",
+                         epilog="examples:\n  ddr sim encoders\n  ddr sim encoders --gc-interval-ms 1000 --json")
     enc.add_argument("--duration", type=POSITIVE, default=2.0, help="seconds per speed (default 2)")
     enc.add_argument("--rated", type=POSITIVE, default=None,
                      help="rated top wheel speed, rad/s (default: the firmware's, docs/cpu.md)")
-    enc.add_argument("--gc-interval-ms", type=NONNEG, default=0.0, help="background GC pause every N ms (0: none)")
+    enc.add_argument("--gc-interval-ms", type=NONNEG, default=0.0, metavar="MS",
+                     help="a 1 ms background GC pause every MS ms, at least 2 (0: none, the firmware allocates "
+                     "nothing while it drives)")
     enc.add_argument("--no-hint", action="store_true", help="always read the direction from the channels")
-    enc.add_argument("--json", action="store_true")
+    enc.add_argument("--json", action="store_true", help="print one JSON object: the rows and the mode chosen")
     enc.set_defaults(func=cmd_sim_encoders)
 
     bm = sim.add_parser("bench-motor", help="an open-loop bench experiment on the simulated motors, to CSV",
@@ -766,12 +789,22 @@ def build_parser():
     bm.add_argument("--seed", type=SEED, default=0, help="simulation seed (default 0)")
     bm.set_defaults(func=cmd_sim_bench_motor)
 
-    flt = sim.add_parser("faults", help="fault campaign on the simulated slave's command link")
-    flt.add_argument("--seed", type=SEED, default=0)
-    flt.add_argument("--json", action="store_true")
+    flt = sim.add_parser("faults", help="fault campaign on the simulated slave's command link",
+                         description="A simulated master commands the slave at 50 Hz while its line suffers bit "
+                         "flips, garbage, drops, duplicates, delays, disconnects, resets and an ESTOP; prints every "
+                         "figure and PASS/FAIL per invariant (no crash, corrupt frames within the CRC's odds, the "
+                         "ESTOP obeyed); exit 1 if one fails. About 15 s.",
+                         epilog="examples:\n  ddr sim faults\n  ddr sim faults --seed 3 --json")
+    flt.add_argument("--seed", type=SEED, default=0, help="seed of the faults and the simulation")
+    flt.add_argument("--json", action="store_true", help="print one JSON object with the invariants and verdict")
     flt.set_defaults(func=cmd_sim_faults)
 
-    bud = sim.add_parser("budget", help="the slave's CPU budget: both wheels at a speed, the link at its rates")
+    bud = sim.add_parser("budget", help="the slave's CPU budget: both wheels at a speed, the link at its rates",
+                         description="The whole slave (control loop, encoders, link at its rates) at each wheel "
+                         "speed: CPU load, tick overruns and jitter, counts lost, and a verdict against BRIEF "
+                         "section 8's budget (0 overruns, jitter < 20 %% of the period, no count lost, >= 15 %% CPU "
+                         "left).",
+                         epilog="examples:\n  ddr sim budget\n  ddr sim budget --speed 40 --cpu central --json")
     bud.add_argument("--speed", type=POSITIVE, nargs="+", default=[30.0, 40.0, 45.0, 50.0],
                      help="wheel speeds, rad/s, at most 100 (default 30 40 45 50; above the rated top speed the "
                           "slave's clamp is lifted for the run)")
@@ -779,8 +812,8 @@ def build_parser():
                      help="end of the CPU calibration (default pessimistic)")
     bud.add_argument("--cpu-factor", type=POSITIVE, default=1.0, help="scale every CPU cost (default 1)")
     bud.add_argument("--duration", type=POSITIVE, default=3.0, help="seconds measured after 1 s to settle (0.1 to 600)")
-    bud.add_argument("--seed", type=SEED, default=0)
-    bud.add_argument("--json", action="store_true", help="print JSON")
+    bud.add_argument("--seed", type=SEED, default=0, help="simulation seed: the same seed gives the same run")
+    bud.add_argument("--json", action="store_true", help="print a JSON list, one object a speed")
     bud.set_defaults(func=cmd_sim_budget)
 
     serve = sim.add_parser(
@@ -803,31 +836,53 @@ def build_parser():
                        help="simulated seconds per wall-clock second (default 1)")
     serve.add_argument("--key-file", metavar="PATH",
                        help="the robot's link key (64 hex digits; default: a fresh key in a new temporary file)")
+    serve.add_argument("--pty", action="store_true",
+                       help="the robot: also a read-only pty carrying both boards' UART frames (for ddr monitor)")
+    serve.add_argument("--oled", metavar="PAGE.png", help="the robot: write its OLED page as a PNG as it changes")
     serve.set_defaults(func=cmd_sim_serve)
 
-    si = sub.add_parser("sysid", help="identify each motor as a Hammerstein-Wiener model from bench CSV logs")
-    si.add_argument("files", nargs="+", metavar="FILE.csv")
-    si.add_argument("--side", choices=("l", "r", "both"), default="both")
-    si.add_argument("--order", choices=("1", "2", "auto"), default="auto")
+    si = sub.add_parser("sysid", help="identify each motor as a Hammerstein-Wiener model from bench CSV logs",
+                        description="Reads bench logs (ddr bench-motor, ddr log or any CSV with t_s, duty_l/duty_r, "
+                        "omega_l/omega_r), fits per wheel a dead-zone, a first- or second-order linear block and a "
+                        "speed bound, and prints the fit per log, cross-validation, speed noise and coupling "
+                        "(docs/modeling.md). The model file (--out) and plot are written only if all succeeds.",
+                        epilog="example:\n  ddr sysid step.csv stair.csv --out model.json --plot sysid.png")
+    si.add_argument("files", nargs="+", metavar="FILE.csv", help="bench logs; a staircase gives the static curve, "
+                    "steps the dynamics")
+    si.add_argument("--side", choices=("l", "r", "both"), default="both",
+                    help="the wheel(s) to identify: l left, r right (--out needs both)")
+    si.add_argument("--order", choices=("1", "2", "auto"), default="auto",
+                    help="the linear block's order; auto takes 2 only when it cuts the misfit by a fifth")
     si.add_argument("--window", type=_number(int, 0), default=2,
                     help="moving-average window the logged speed went through, ticks (default 2, the firmware's; "
                          "0 for a raw speed signal)")
-    si.add_argument("--cpr", type=COUNT, default=390, help="counts per revolution in the logs (x1 decoding: 390)")
-    si.add_argument("--json", action="store_true")
-    si.add_argument("--plot", metavar="PNG")
-    si.add_argument("--out", metavar="MODEL.json")
+    si.add_argument("--cpr", type=COUNT, default=390, help="encoder counts per wheel revolution in the logs (390 "
+                    "per decode mode: x1 390, x2 780, x4 1560); checked against the logs' counts and speeds")
+    si.add_argument("--json", action="store_true", help="print one JSON object: the model and each side's figures")
+    si.add_argument("--plot", metavar="FILE.png", help="write the logged against the modelled speed per log and "
+                    "wheel, and the static curves")
+    si.add_argument("--out", metavar="MODEL.json", help="write the motor model (BRIEF section 7), for ddr tune and "
+                    "ddr sim run --model")
     si.set_defaults(func=cmd_sysid)
 
-    tu = sub.add_parser("tune", help="PI, anti-windup and position-loop gains from a motor model")
-    tu.add_argument("model", metavar="MODEL.json")
+    tu = sub.add_parser("tune", help="PI, anti-windup and position-loop gains from a motor model",
+                        description="Designs each wheel's PI by pole placement (--zeta/--wn or --settling/"
+                        "--overshoot), optionally refines it on the nonlinear model (--optimize, a few seconds), "
+                        "sweeps the static anti-windup gain, checks the design against the slave's safe settings "
+                        "and prints the gains with their SET_GAINS integers (docs/anti-windup.md).",
+                        epilog="examples:\n  ddr tune model.json --optimize --out gains.json --plot tune.png\n"
+                        "  ddr tune model.json --settling 0.3 --overshoot 5 --json")
+    tu.add_argument("model", metavar="MODEL.json", help="a motor model (ddr sysid --out)")
     tu.add_argument("--zeta", type=POSITIVE, help="closed-loop damping (default 0.9)")
     tu.add_argument("--wn", type=POSITIVE, help="closed-loop natural frequency, rad/s (default 2 / tau)")
     tu.add_argument("--settling", type=POSITIVE, help="2 %% settling time, s (with --overshoot)")
     tu.add_argument("--overshoot", type=POSITIVE, help="overshoot, percent (with --settling)")
-    tu.add_argument("--optimize", action="store_true", help="refine kp, ki on the nonlinear model")
-    tu.add_argument("--json", action="store_true")
-    tu.add_argument("--plot", metavar="PNG")
-    tu.add_argument("--out", metavar="GAINS.json")
+    tu.add_argument("--optimize", action="store_true", help="refine kp, ki on the nonlinear model (a few seconds)")
+    tu.add_argument("--json", action="store_true", help="print one JSON object, the gains file's content")
+    tu.add_argument("--plot", metavar="FILE.png", help="write each wheel's step to 0.9 x its bound with every "
+                    "anti-windup variant")
+    tu.add_argument("--out", metavar="GAINS.json", help="write the gains (for ddr gains push and ddr sim run "
+                    "--gains)")
     tu.set_defaults(func=cmd_tune)
 
     fl = sub.add_parser("flash", help="MicroPython (ESP8266_GENERIC, FLASH_2M_ROMFS) onto a board with esptool",
@@ -958,7 +1013,11 @@ def build_parser():
         ga.add_argument("--port", required=True, metavar="URL", help="any pyserial URL (the slave's serial port)")
         ga.set_defaults(func=cmd_gains)
 
-    bench = sub.add_parser("bench", help="performance figures (simulator speed, handler cost, CPU and RAM budgets)")
+    bench = sub.add_parser("bench", help="performance figures (simulator speed, handler cost, CPU and RAM budgets)",
+                           description="The figures of BRIEF section 8. Those marked * are timed on this machine "
+                           "(simulator speed, unix-port handler and codec costs); the CPU and RAM budgets are the "
+                           "board's, from its calibration (sim/cpu_costs.json) and ROMFS image. About a minute.",
+                           epilog="examples:\n  ddr bench\n  ddr bench --json")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--calibrate", action="store_true",
                        help="re-measure the firmware's CPU costs and rewrite sim/cpu_costs.json (docs/cpu.md)")

@@ -17,16 +17,23 @@ def _check(args):
     if args.speed > 100:
         raise DdrError("--speed %g: at most 100 (the simulator runs the robot about 20x real time)" % args.speed)
     _check_store(args.store)
+    if getattr(args, "oled", None):
+        if not args.robot:
+            raise DdrError("--oled is the robot's display (ddr sim serve --robot --oled PAGE.png)")
+        if not args.oled.lower().endswith(".png"):
+            raise DdrError("--oled %s: the page is written as a PNG (a .png file)" % args.oled)
+        _check_store(args.oled)  # (its folder must exist and be writable)
 
 
 def _check_store(path):
+    """A file to be written: its folder must exist and be writable."""
     if path is None:
         return
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
-        raise DdrError("--store %s: no folder %s (the slave's settings would not be saved)" % (path, folder))
+        raise DdrError("%s: no folder %s (nothing could be written there)" % (path, folder))
     if not os.access(folder, os.W_OK):
-        raise DdrError("--store %s: folder %s is not writable" % (path, folder))
+        raise DdrError("%s: folder %s is not writable" % (path, folder))
 
 
 def robot_key(path):
@@ -82,7 +89,7 @@ def serve_slave(args):
 
 
 def serve_robot(args):
-    from sim.endpoint import RobotServer
+    from sim.endpoint import OledPng, RobotServer, UartTap
     from sim.net import TcpListener
     from sim.robot_sim import RobotSim
 
@@ -93,13 +100,27 @@ def serve_robot(args):
         listener = TcpListener(port)
     except OSError as exc:
         raise DdrError("--tcp %d: %s (--tcp 0 picks any free port)" % (port, exc.strerror or exc)) from None
-    robot = RobotSim(seed=args.seed, store_path=args.store, listener=listener, key=key)
-    server = RobotServer(robot, speed=args.speed)
+    robot = RobotSim(seed=args.seed, store_path=args.store, listener=listener, key=key, oled=bool(args.oled))
+    tap = UartTap(robot.slave.up, robot.slave.down) if args.pty else None
+    png = OledPng(args.oled, robot.master.i2c) if args.oled else None
+
+    def on_step(r):
+        if png is not None:
+            png.update()
+        if tap is not None:
+            tap.drain()
+
+    server = RobotServer(robot, speed=args.speed, on_step=on_step)
     server.start()
-    print("simulated robot: master socket://127.0.0.1:%d  key %s  (real time x%g); Ctrl-C stops it"
-          % (listener.port, key_path, args.speed), flush=True)
+    extra = "  slave UART tap %s (read-only)" % tap.path if tap is not None else ""
+    if png is not None:
+        extra += "  OLED %s" % args.oled
+    print("simulated robot: master socket://127.0.0.1:%d  key %s%s  (real time x%g); Ctrl-C stops it"
+          % (listener.port, key_path, extra, args.speed), flush=True)
     try:
         return _wait(server.alive, lambda: server.error, "robot")
     finally:
         server.close()
         listener.close()
+        if tap is not None:
+            tap.close()
