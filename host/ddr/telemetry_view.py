@@ -1,5 +1,5 @@
 # The slave's live telemetry for people: a one-line status (the console's status bar, plain `watch` lines) and a
-# table that rich.live refreshes in place on a terminal.
+# view that rich.live refreshes in place on a terminal.
 import time
 
 from common import messages as M
@@ -40,36 +40,34 @@ def plain_line(link, msg=None):
 
 
 def table(link):
-    """A rich Table of the newest telemetry, heartbeat and link statistics from both ends."""
+    """The newest telemetry, heartbeat and link statistics from both ends, as rich renderables: a line for the
+    slave's state, a table of the two wheels, a line per end of the link."""
+    from rich.console import Group
     from rich.table import Table
+    from rich.text import Text
 
-    tab = Table(title="slave telemetry", show_header=True, header_style="bold")
-    tab.add_column("")
-    tab.add_column("left", justify="right")
-    tab.add_column("right", justify="right")
     t = _tlm(link)
     if t is None:
-        tab.add_row("no telemetry yet", "", "")
-        return tab
+        return Text("no telemetry yet")
     age = _age(link, M.TELEMETRY) or 0.0
-    tab.add_row("mode", wire_text.mode_name(t["mode"]) + (" (stale %.1f s)" % age if age > STALE_S else ""), "")
-    tab.add_row("flags", wire_text.flag_names(t["flags"]), "")
-    tab.add_row("saturated", "yes" if t["flags"] & M.FLAG_SATURATED else "no", "")
-    tab.add_row("setpoint, rad/s", "%.2f" % (t["sp_l_crad_s"] / 100.0), "%.2f" % (t["sp_r_crad_s"] / 100.0))
-    tab.add_row("speed, rad/s", "%.2f" % (t["w_l_crad_s"] / 100.0), "%.2f" % (t["w_r_crad_s"] / 100.0))
-    tab.add_row("duty (of 1023)", str(t["duty_l"]), str(t["duty_r"]))
-    tab.add_row("counts", str(t["count_l"]), str(t["count_r"]))
-    tab.add_row("slave clock, s", "%.2f" % (t["t_ms"] / 1000.0), "")
     hb = link.latest.get(M.HEARTBEAT)
+    state = "mode %s%s   flags %s   saturated %s   slave clock %.2f s" % (
+        wire_text.mode_name(t["mode"]), " (stale %.1f s)" % age if age > STALE_S else "",
+        wire_text.flag_names(t["flags"]), "yes" if t["flags"] & M.FLAG_SATURATED else "no", t["t_ms"] / 1000.0)
     if hb is not None:
-        f = hb.fields()
-        tab.add_row("last error", wire_text.error_name(f["last_err"]), "")
+        state += "   last error %s" % wire_text.error_name(hb.values[3])
+    wheels = Table(show_header=True, header_style="bold")
+    for col in ("wheel", "setpoint, rad/s", "speed, rad/s", "duty (of 1023)", "counts"):
+        wheels.add_column(col, justify="left" if col == "wheel" else "right")
+    for side, k in (("left", "l"), ("right", "r")):
+        wheels.add_row(side, "%.2f" % (t["sp_%s_crad_s" % k] / 100.0), "%.2f" % (t["w_%s_crad_s" % k] / 100.0),
+                       str(t["duty_" + k]), str(t["count_" + k]))
+    parts = [Text(state, style="bold"), wheels]
     ls = link.latest.get(M.LINK_STATS)
     if ls is not None:
-        tab.add_row("slave rx", wire_text.fields_text(M.LINK_STATS, ls.values).replace("=", " "), "")
-    st = link.stats()
-    tab.add_row("host rx", " ".join("%s %d" % kv for kv in st.items()), "")
-    return tab
+        parts.append(Text("slave received: " + wire_text.fields_text(M.LINK_STATS, ls.values).replace("=", " ")))
+    parts.append(Text("host received: " + " ".join("%s %d" % kv for kv in link.stats().items())))
+    return Group(*parts)
 
 
 def watch(session, seconds, out_is_terminal):

@@ -1,14 +1,10 @@
-# ddr console against the simulated slave over a real pty (and over localhost TCP through a relay), scripted as a
-# user would type it: names in the output, gains bit-exact, one line per failure, unplug and reconnect.
-# The simulator is stepped: the console's waits advance it, so no test depends on the wall clock.
+# ddr console against the simulated slave over a real pty and over localhost TCP (socket://, ddr sim serve --tcp's
+# endpoint), scripted as a user would type it: names in the output, gains bit-exact, one line per failure, unplug
+# and reconnect. The simulator is stepped: the console's waits advance it, so no test depends on the wall clock.
 import io
-import os
 import re
-import select
-import socket
 import subprocess
 import sys
-import threading
 
 import pytest
 
@@ -23,8 +19,8 @@ SLOW_ACK = console.open_serial(ack_timeout_s=5.0, retries=1)  # stepped replies 
 class Robot:
     """A stepped simulated slave on a pty, and console sessions against it."""
 
-    def __init__(self, tmp_path):
-        self.ep = PtyEndpoint(SlaveSim(link=True, store_path=str(tmp_path / "slave.json")))
+    def __init__(self, tmp_path, tcp_port=None):
+        self.ep = PtyEndpoint(SlaveSim(link=True, store_path=str(tmp_path / "slave.json")), tcp_port=tcp_port)
         self.path = self.ep.start()
         self.sessions = []
 
@@ -204,60 +200,22 @@ def test_run_disarms_on_exit_and_returns_the_exit_code(robot):
     assert out.getvalue() == "> nope\nerror: unknown command 'nope' (help lists them)\n> quit\n"
 
 
-class Relay:
-    """A localhost TCP port relayed to the simulated slave's pty: the socket:// URL form, as a robot on Wi-Fi or
-    a serial server would offer it."""
-
-    def __init__(self, pty_path):
-        self.server = socket.create_server(("127.0.0.1", 0))
-        self.url = "socket://127.0.0.1:%d" % self.server.getsockname()[1]
-        self.pty = os.open(pty_path, os.O_RDWR | os.O_NOCTTY)
-        self.conn = None
-        self._stop_r, self._stop_w = os.pipe()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self):
-        self.conn, _ = self.server.accept()
-        fds = [self.conn, self.pty, self._stop_r]
-        while True:
-            ready, _, _ = select.select(fds, [], [])
-            if self._stop_r in ready:
-                break
-            if self.conn in ready:
-                data = self.conn.recv(4096)
-                if not data:
-                    break
-                os.write(self.pty, data)
-            if self.pty in ready:
-                self.conn.sendall(os.read(self.pty, 4096))
-        self.conn.close()
-
-    def unplug(self):
-        os.write(self._stop_w, b"x")
-        self.thread.join(timeout=10)
-
-    def close(self):
-        if self.thread.is_alive():
-            self.unplug()
-        self.server.close()
-        os.close(self.pty)
-
-
-def test_over_localhost_tcp(robot):
-    relay = Relay(robot.path)
+def test_over_localhost_tcp(tmp_path):
+    """The socket:// URL form, as a robot on Wi-Fi or a serial server offers it: ddr sim serve --tcp's endpoint."""
+    robot = Robot(tmp_path, tcp_port=0)
     try:
-        s = robot.session(relay.url)
+        url = robot.ep.tcp.url
+        s = robot.session(url)
         assert s.execute("arm") and s.execute("disarm")
         assert s.execute("gains set l 40.1234 300 8")
-        relay.unplug()  # the robot's Wi-Fi drops
+        robot.ep.close()  # the robot's Wi-Fi drops
         assert not s.execute("gains")
         lines = s.out.getvalue().splitlines()
         assert lines[:3] == ["mode ARMED", "mode DISARMED", "SET_GAINS l: OK"]
         assert lines[3] == "gains l: kp 40.1234 ki 300.0000 awc_gain 8.0000 (e4 401234 3000000 80000) read back bit-exact"
-        assert lines[4:] == ["link lost: %s: device disconnected (reconnect when it is back)" % relay.url]
+        assert lines[4:] == ["link lost: %s: device disconnected (reconnect when it is back)" % url]
     finally:
-        relay.close()
+        robot.close()
 
 
 def test_default_port_is_the_one_usb_port_or_one_line(monkeypatch, capsys):
