@@ -2,7 +2,7 @@
 #
 # Modes: BOOT (until the slave is heard, disarmed and its decode mode known) -> IDLE (slave disarmed) -> arm() ->
 # ARMED (slave armed, wheels commanded to zero) -> go(goal) -> RUNNING -> the goal is reached, or stop() -> ARMED.
-# Any fault (the slave unheard for LOST_MS, the slave in FAILSAFE or ESTOP, a slave reboot, a refused or unanswered
+# Any fault (the slave unheard for _LOST_MS, the slave in FAILSAFE or ESTOP, a slave reboot, a refused or unanswered
 # mode change, an exception in the loop) drops the goal, commands zero, and leaves FAULT with the reason in `fault`;
 # clear() goes back through BOOT. estop() latches the slave's ESTOP; clear() releases it.
 # The loop is the slave's in style: poll() never raises, it runs the tick when due and otherwise reads the UART;
@@ -32,15 +32,16 @@ FAULT = 4
 ESTOP = 5
 # fault reasons
 F_NONE = 0
-F_SLAVE_LOST = 1  # no telemetry for LOST_MS
+F_SLAVE_LOST = 1  # no telemetry for _LOST_MS
 F_SLAVE_FAILSAFE = 2  # the slave stopped on its own (its link watchdog)
 F_SLAVE_ESTOP = 3
 F_SLAVE_RESET = 4  # the slave rebooted under us
-F_REFUSED = 5  # the slave refused a mode change
-F_NO_ACK = 6  # a mode change went unanswered
-F_CRASH = 7  # the master's loop raised
+_F_REFUSED = const(5)  # the slave refused a mode change
+_F_NO_ACK = const(6)  # a mode change went unanswered
+_F_CRASH = const(7)  # the master's loop raised
 F_STUCK = 8  # a leg of the goal made no progress for 3 s (goal.py)
-LOST_MS = 200  # ten telemetry frames missed
+# (The names no other module reads are private consts: a module global costs the board RAM.)
+_LOST_MS = const(200)  # ten telemetry frames missed
 _HEARTBEAT_TICKS = const(10)  # 5 Hz at 50 Hz
 # The host link's reads and the OLED's units of work run in passes that leave at least this much before the next
 # tick (board us; docs/cpu.md): a read with an HMAC check and a frame handled (late by a little if a frame needs
@@ -78,7 +79,6 @@ class MasterNode:
         self.scale = 1.0  # last factor the wheel bound put on (v, w)
         self._body = [0.0, 0.0]  # (v, w) wanted
         self._wheels = [0.0, 0.0]  # rad/s commanded
-        self._meas = [0.0, 0.0]
         self._estop = 0  # ESTOP frames still to send
         self._want = -1  # slave mode being requested (-1: none)
         self._boot_step = 0
@@ -92,14 +92,16 @@ class MasterNode:
     def arm(self):
         if self.mode != IDLE:
             return M.BAD_STATE
-        self._ask_mode(M.ARMED, 0)
+        self._want = M.ARMED
+        self.link.request(M.SET_MODE, (M.ARMED, 0))
         return M.OK
 
     def disarm(self):
         if self.mode not in (ARMED, RUNNING):
             return M.BAD_STATE
         self.goal = None
-        self._ask_mode(M.DISARMED, 0)
+        self._want = M.DISARMED
+        self.link.request(M.SET_MODE, (M.DISARMED, 0))
         self.mode = IDLE
         return M.OK
 
@@ -165,7 +167,7 @@ class MasterNode:
             if self.reraise:
                 raise
             self.crashes += 1
-            self._fail(F_CRASH)
+            self._fail(_F_CRASH)
             return True
 
     def next_due(self):
@@ -177,11 +179,9 @@ class MasterNode:
             self.mode = FAULT
             self.fault = reason
 
-    def _ask_mode(self, mode, clear):
-        self._want = mode
-        self.link.request(M.SET_MODE, (mode, clear))
-
     def _tick(self):
+        # (one method: each def costs the board RAM, so the link's rules, BOOT's handshake, the answer to a mode
+        # change and the drive are its sections, in that order)
         clock = self.clock
         now = clock.ticks_us()
         self._next = clock.ticks_add(self._next, self.period_us)
@@ -190,17 +190,94 @@ class MasterNode:
             self._next = clock.ticks_add(now, self.period_us)
         self.ticks += 1
         link = self.link
-        self._check_link()
+        # the link's rules (the slave never heard: BOOT waits)
+        s = link.mode
+        mode = self.mode
+        if s < 0:
+            pass
+        elif link.age_ms() > _LOST_MS:
+            if mode != BOOT and mode != FAULT:
+                self._fail(F_SLAVE_LOST)
+        elif mode == ESTOP:
+            pass
+        elif s == M.ESTOPPED and mode != BOOT:
+            self.goal = None
+            self.mode = ESTOP
+            self.fault = F_SLAVE_ESTOP
+        elif mode == ARMED or mode == RUNNING:
+            if s == M.FAILSAFE:
+                self._fail(F_SLAVE_FAILSAFE)
+            elif s != M.ARMED and self._want != M.ARMED:
+                self._fail(F_SLAVE_RESET if link.reboots else F_SLAVE_FAILSAFE)
         mode = self.mode
         if mode == BOOT:
-            self._boot()
+            # bring the slave to a known state: heard, DISARMED, its decode mode read (it may have been running)
+            step = self._boot_step
+            if link.mode < 0 or link.age_ms() > _LOST_MS or link.busy() or self._estop > 0:
+                pass
+            elif step == 0:
+                if link.mode == M.ESTOPPED and not self._clearing:
+                    self.mode = ESTOP  # latched by someone: only clear() releases it
+                    self.fault = F_SLAVE_ESTOP
+                else:
+                    if link.mode != M.DISARMED:
+                        link.request(M.SET_MODE, (M.DISARMED, 1 if self._clearing else 0))
+                    self._boot_step = 1
+            elif step == 1:
+                if link.mode != M.DISARMED and link.req_state != ACKED:
+                    self._boot_step = 0  # refused or unanswered: try again
+                else:
+                    link.config = None
+                    link.request(M.GET_CONFIG, (0,))
+                    self._boot_step = 2
+            elif step == 2:
+                if link.req_state != ACKED or link.config is None:
+                    self._boot_step = 1
+                else:
+                    o = self.odometry
+                    o.set_counts_per_rev(self.cfg["encoder_lines"] * link.config[0])
+                    o.set_limit(self.w_max, 0.02)
+                    o.resync()
+                    self._clearing = False
+                    self.mode = IDLE
         elif self._want >= 0 and not link.busy():
-            self._mode_answered()
+            # the mode change asked for has its answer
+            want = self._want
+            self._want = -1
+            r = link.req_state
+            if r == PENDING:
+                pass
+            elif r != ACKED:
+                self._fail(_F_REFUSED if r == REFUSED else _F_NO_ACK)
+            elif want == M.ARMED and self.mode == IDLE:
+                self.mode = ARMED
         moving = self.mode == RUNNING
-        if moving:
-            self._drive()
         w = self._wheels
-        if not moving:
+        goal = self.goal
+        if moving and goal is not None:
+            # the drive: (v, w) from the goal, onto the wheel-speed bound
+            g = self.geometry
+            body = self._body
+            g.forward(link.speed[0], link.speed[1], body)  # the measured (v, w), read before step() writes body
+            o = self.odometry
+            r = goal.step(self.follower, o.x, o.y, o.theta, body[0], body[1], self.dt, body)
+            if r == DONE:
+                self.goal = None
+                self.goals_done += 1
+                self.mode = ARMED
+                body[0] = 0.0
+                body[1] = 0.0
+            elif r == STUCK:
+                self._fail(F_STUCK)
+                body[0] = 0.0
+                body[1] = 0.0
+            v = body[0]
+            om = body[1]
+            if v != v or om != om or math.isinf(v) or math.isinf(om):  # never send a non-finite command
+                v = om = 0.0
+                self._fail(_F_CRASH)
+            self.scale = g.wheel_command(v, om, self.w_max, w)
+        else:
             w[0] = 0.0
             w[1] = 0.0
         if self._estop > 0:
@@ -213,97 +290,3 @@ class MasterNode:
             link.send_heartbeat(clock.ticks_diff(clock.ticks_ms(), self._t0), self.mode, self.fault, 0)
         if self.host is not None:
             self.host.tick()
-
-    def _check_link(self):
-        link = self.link
-        mode = self.mode
-        if link.mode < 0:
-            return  # never heard: BOOT waits
-        if link.age_ms() > LOST_MS:
-            if mode != BOOT and mode != FAULT:
-                self._fail(F_SLAVE_LOST)
-            return
-        if mode == ESTOP:
-            return
-        s = link.mode
-        if s == M.ESTOPPED and mode != BOOT:
-            self.goal = None
-            self.mode = ESTOP
-            self.fault = F_SLAVE_ESTOP
-        elif mode == ARMED or mode == RUNNING:
-            if s == M.FAILSAFE:
-                self._fail(F_SLAVE_FAILSAFE)
-            elif s != M.ARMED and self._want != M.ARMED:
-                self._fail(F_SLAVE_RESET if link.reboots else F_SLAVE_FAILSAFE)
-
-    def _boot(self):
-        """Bring the slave to a known state: heard, DISARMED, its decode mode read (it may have been running)."""
-        link = self.link
-        if link.mode < 0 or link.age_ms() > LOST_MS or link.busy() or self._estop > 0:
-            return
-        if self._boot_step == 0:
-            if link.mode == M.ESTOPPED and not self._clearing:
-                self.mode = ESTOP  # latched by someone: only clear() releases it
-                self.fault = F_SLAVE_ESTOP
-                return
-            if link.mode != M.DISARMED:
-                link.request(M.SET_MODE, (M.DISARMED, 1 if self._clearing else 0))
-            self._boot_step = 1
-        elif self._boot_step == 1:
-            if link.mode != M.DISARMED and link.req_state != ACKED:
-                self._boot_step = 0  # refused or unanswered: try again
-                return
-            link.config = None
-            link.request(M.GET_CONFIG, (0,))
-            self._boot_step = 2
-        elif self._boot_step == 2:
-            if link.req_state != ACKED or link.config is None:
-                self._boot_step = 1
-                return
-            self.odometry.set_counts_per_rev(self.cfg["encoder_lines"] * link.config[0])
-            self.odometry.set_limit(self.w_max, 0.02)
-            self.odometry.resync()
-            self._clearing = False
-            self.mode = IDLE
-
-    def _mode_answered(self):
-        link = self.link
-        want = self._want
-        self._want = -1
-        if link.req_state == PENDING:
-            return
-        if link.req_state != ACKED:
-            self._fail(F_REFUSED if link.req_state == REFUSED else F_NO_ACK)
-            return
-        if want == M.ARMED and self.mode == IDLE:
-            self.mode = ARMED
-
-    def _drive(self):
-        link = self.link
-        g = self.geometry
-        meas = self._meas
-        g.forward(link.speed[0], link.speed[1], meas)
-        o = self.odometry
-        body = self._body
-        goal = self.goal
-        if goal is None:
-            self._wheels[0] = 0.0
-            self._wheels[1] = 0.0
-            return
-        r = goal.step(self.follower, o.x, o.y, o.theta, meas[0], meas[1], self.dt, body)
-        if r == DONE:
-            self.goal = None
-            self.goals_done += 1
-            self.mode = ARMED
-            body[0] = 0.0
-            body[1] = 0.0
-        elif r == STUCK:
-            self._fail(F_STUCK)
-            body[0] = 0.0
-            body[1] = 0.0
-        v = body[0]
-        w = body[1]
-        if v != v or w != w or math.isinf(v) or math.isinf(w):  # never send a non-finite command
-            v = w = 0.0
-            self._fail(F_CRASH)
-        self.scale = g.wheel_command(v, w, self.w_max, self._wheels)
