@@ -50,7 +50,9 @@ def run(url, count=None, duration=None, baudrate=115200, out=None, err=None, ser
             if duration is not None and time.monotonic() - t0 >= duration:
                 break
             try:
-                data = ser.read(READ_CHUNK)
+                data = ser.read(1)  # returns as soon as a byte is there: each line's time is when it came
+                if data:
+                    data += ser.read(min(ser.in_waiting, READ_CHUNK))
             except (serial.SerialException, OSError) as exc:
                 lost = ports.plain_reason(str(exc))
                 break

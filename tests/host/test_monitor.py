@@ -148,7 +148,10 @@ def test_head_closing_the_pipe_is_a_clean_exit(talker):
     talker.burst()
     assert " TELEMETRY " in proc.stdout.readline()  # as `| head -1` reads
     proc.stdout.close()
-    talker.burst()  # the next lines meet the closed pipe
+    try:
+        talker.burst()  # the next lines meet the closed pipe (unless the rest of the first burst did already)
+    except (BrokenPipeError, ConnectionResetError):  # ... and the monitor has gone
+        pass
     assert proc.wait(timeout=60) == 0
     err = proc.stderr.read()
     assert "Traceback" not in err and err.startswith("monitor: ")
