@@ -160,6 +160,11 @@ class SerialLink(Peer):
                         self._cond.notify_all()
                         return
 
+    @property
+    def error(self):
+        """Why the link is down (the port failed, or the reader did), or None while it is up."""
+        return self._error
+
     def on_message(self, msg):
         self._cond.notify_all()  # the reader holds the lock while it feeds
 
