@@ -18,9 +18,11 @@ _RX_BYTES_PER_PASS = const(16)  # bytes read per pass, one at a time: the ESP826
 #                          readinto() asked for more than is waiting holds the loop for a 1 ms gap
 _RETRY_TICKS = const(5)  # an ACK not back within this many ticks: the request goes again
 _TRIES = const(3)
-_SET_SPEED_FMT = M.FORMATS[M.SET_SPEED]
-_HEARTBEAT_FMT = M.FORMATS[M.HEARTBEAT]
-_ESTOP_FMT = M.FORMATS[M.ESTOP]
+# the three frames packed in place: their layouts from messages.FORMATS, copied as private consts (no module global
+# each; test_master_link.py and test_robot.py decode what they pack with FORMATS)
+_SET_SPEED_FMT = const("<hhH")
+_HEARTBEAT_FMT = const("<IBBB")
+_ESTOP_FMT = const("<B")
 
 # request outcomes
 PENDING = 0
@@ -63,7 +65,6 @@ class SlaveLink:
         self._req_seq = -1
         self._req_wait = 0
         self._req_tries = 0
-        self._req_id_was = 0
         self.req_state = ACKED
         self.req_result = M.OK
         self.ack_timeouts = 0
@@ -121,14 +122,14 @@ class SlaveLink:
             self._on_telemetry(c_l, c_r)
         elif msg_id == M.ACK:
             if self._req_id and body[4] == self._req_id and body[5] == self._req_seq:
-                self._req_id_was = self._req_id
+                was = self._req_id
                 self._req_id = 0
                 result = body[6]
                 self.req_result = result
                 self.req_state = ACKED if result == M.OK else REFUSED
                 if result != M.OK:
                     self.refusals += 1
-                elif self._req_id_was == M.SET_MODE:
+                elif was == M.SET_MODE:
                     self.mode = self._req_vals[0]  # the slave is in it now; its next telemetry will say so
         elif msg_id == M.HEARTBEAT:
             self.mode = body[8]
