@@ -100,12 +100,9 @@ class Follower:
             raise ValueError("controller must be one of " + ", ".join(FOLLOWERS))
         self.cfg = cfg
         self.g = geometry
-        self.set_limits(w_max, accel)
         self._pt = [0.0, 0.0, 0.0]
-
-    def set_limits(self, w_max, accel):
-        """w_max: wheel-speed bound, rad/s; accel: wheel acceleration budget, rad/s^2."""
-        g = self.g
+        # the limits from w_max (wheel-speed bound, rad/s) and accel (wheel acceleration budget, rad/s^2)
+        g = geometry
         r = g.r_l if g.r_l < g.r_r else g.r_r
         self.v_top = r * w_max
         self.w_top = 2.0 * r * w_max / g.sep  # turning in place with both wheels at the bound

@@ -15,11 +15,11 @@ from master.odometry import wrap
 
 HANDOVER_RAD = 0.15  # a turn before a drive ends here: the drive's steering takes out the rest
 FINAL_TOL_RAD = 0.01  # a final heading is held to this
-ALIGNED_RAD = 0.03  # no turn leg before a drive the robot already faces to within this
 
-# (Three limits are written where they are used, as literals: each module-level name costs the board RAM. A corner
-# sharper than 150 degrees (2.618 rad) is a hairpin; a leg that gains neither 5 mm nor 0.01 rad in 3 s is stuck;
-# goals and vertices beyond 1000 m are refused: float32 holds 0.06 mm there.)
+# (Four limits are written where they are used, as literals: each module-level name costs the board RAM. No turn
+# leg comes before a drive the robot already faces to within 0.03 rad; a corner sharper than 150 degrees (2.618 rad)
+# is a hairpin; a leg that gains neither 5 mm nor 0.01 rad in 3 s is stuck; goals and vertices beyond 1000 m are
+# refused: float32 holds 0.06 mm there.)
 
 RUNNING = 0
 DONE = 1
@@ -42,11 +42,8 @@ class Goal:
         self._stall = 0.0  # s without progress
 
     def leg(self):
+        """The leg being driven (None once all are done). Legs done and legs in all: self.i, len(self.legs)."""
         return self.legs[self.i] if self.i < len(self.legs) else None
-
-    def progress(self):
-        """Legs done and legs in all (the host shows it)."""
-        return self.i, len(self.legs)
 
     def step(self, follower, x, y, theta, v_meas, w_meas, dt, out):
         """(v, w) into out for this tick; returns RUNNING or DONE."""
@@ -116,7 +113,7 @@ class Planner:
         bearing = math.atan2(y - y0, x - x0)
         reverse = allow_reverse and abs(wrap(bearing - th0)) > 0.5 * math.pi
         face = wrap(bearing + math.pi) if reverse else bearing
-        if abs(wrap(face - th0)) > ALIGNED_RAD:
+        if abs(wrap(face - th0)) > 0.03:  # aligned
             legs.append(TurnLeg(face, HANDOVER_RAD))
         legs.append(self._drive(paths.Path([x0, x], [y0, y]), reverse))
         return face
@@ -193,7 +190,7 @@ class Planner:
             else:
                 p = paths.Path(px, py)
             h = p.heading(0)
-            if abs(wrap(h - th0)) > ALIGNED_RAD:
+            if abs(wrap(h - th0)) > 0.03:  # aligned
                 legs.append(TurnLeg(h, HANDOVER_RAD))
             legs.append(self._drive(p))
             th0 = p.heading(p.n - 2)
@@ -203,7 +200,7 @@ class Planner:
         """A generated path (paths.circle, paths.lemniscate) laid out from the robot's pose."""
         legs = []  # type: list
         h = path.heading(0)
-        if abs(wrap(h - pose[2])) > ALIGNED_RAD:
+        if abs(wrap(h - pose[2])) > 0.03:  # aligned
             legs.append(TurnLeg(h, HANDOVER_RAD))
         legs.append(self._drive(path))
         return Goal(kind, legs)
