@@ -13,10 +13,6 @@ MAX_POINTS = 100  # vertices in one path: 4 float arrays (5 with waypoint speeds
 STEP_M = 0.02  # sampling of the generated curves
 
 
-def _floats(n):
-    return array("f", bytes(4 * n))  # n zeros, made from raw bytes: no list of n floats on the way
-
-
 def dist(dx, dy):
     """sqrt(dx^2 + dy^2): MicroPython's math has no hypot."""
     return math.sqrt(dx * dx + dy * dy)
@@ -31,10 +27,12 @@ class Path:
         if n < 2 or n > MAX_POINTS or (not isinstance(xs, int) and n != len(ys)):
             raise ValueError("a path needs 2 to %d vertices" % MAX_POINTS)
         self.n = n
-        self.x = _floats(n)
-        self.y = _floats(n)
-        self.s = _floats(n)  # arc length at each vertex, m
-        self.v = _floats(n)  # speed limit at each vertex after profiling, m/s
+        z = bytes(4 * n)  # n float zeros as raw bytes: no list of n floats on the way (array copies them)
+        self.x = array("f", z)
+        self.y = array("f", z)
+        self.s = array("f", z)  # arc length at each vertex, m
+        self.v = array("f", z)  # speed limit at each vertex after profiling, m/s
+        z = None
         self.accel = 1.0
         self._top = 0.0
         self._half = 0.0
@@ -140,20 +138,13 @@ class Path:
         return math.sqrt(a) if a > 0.0 else 0.0
 
 
-def _steps(length, step):
-    n = int(math.ceil(length / step))
-    if n + 1 > MAX_POINTS:
-        n = MAX_POINTS - 1
-    return n if n >= 4 else 4
-
-
 def circle(radius, x0=0.0, y0=0.0, th0=0.0, laps=1.0):
     """A circle through the start pose, tangent to its heading, turning left (radius < 0: right)."""
     if not 0.05 <= abs(radius) <= 50.0 or not 0.1 <= laps <= 10.0:
         raise ValueError("circle: the radius must be 0.05 to 50 m and laps 0.1 to 10")
     r = abs(radius)
     sign = 1.0 if radius > 0 else -1.0
-    n = _steps(2.0 * math.pi * r * laps, STEP_M)
+    n = min(max(int(math.ceil(2.0 * math.pi * r * laps / STEP_M)), 4), MAX_POINTS - 1)  # chords: 4 .. MAX_POINTS - 1
     p = Path(n + 1, None)
     c = math.cos(th0)
     sn = math.sin(th0)
@@ -171,7 +162,7 @@ def lemniscate(a, x0=0.0, y0=0.0, th0=0.0):
     along its heading: one lap of both lobes, back to the start."""
     if not 0.1 <= a <= 20.0:
         raise ValueError("lemniscate: the size a must be 0.1 to 20 m")
-    n = _steps(6.1 * a, STEP_M)  # its length is 6.1 a
+    n = min(max(int(math.ceil(6.1 * a / STEP_M)), 4), MAX_POINTS - 1)  # its length is 6.1 a
     p = Path(n + 1, None)
     rot = th0 - math.pi / 4.0  # its tangent at t = 0 is at +45 degrees
     c = math.cos(rot)
@@ -222,7 +213,7 @@ def rounded(xs, ys, radius, step=STEP_M):
     count = 2
     for i in range(1, n - 1):
         r, turn = _corner(xs, ys, i, radius)[2:4]
-        count += 1 + _chords(turn, r, step)
+        count += 1 + max(int(math.ceil(abs(turn) * r / step)), 2)  # the arc's chords, at least 2
     p = Path(count if count <= MAX_POINTS else MAX_POINTS, None)
     px = p.x
     py = p.y
@@ -233,7 +224,7 @@ def rounded(xs, ys, radius, step=STEP_M):
         sx, sy, r, turn, cx, cy = _corner(xs, ys, i, radius)
         if turn == 0.0:
             continue
-        k = _chords(turn, r, step)
+        k = max(int(math.ceil(abs(turn) * r / step)), 2)
         a0 = math.atan2(sy - cy, sx - cx)
         for j in range(k + 1):
             a = a0 + turn * j / k
@@ -248,11 +239,6 @@ def rounded(xs, ys, radius, step=STEP_M):
         py[m] = ys[-1]
         m += 1
     return p.close(m)
-
-
-def _chords(turn, r, step):
-    k = int(math.ceil(abs(turn) * r / step))
-    return k if k >= 2 else 2
 
 
 def _corner(xs, ys, i, radius):
