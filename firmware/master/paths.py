@@ -32,7 +32,7 @@ class Path:
         self.y = array("f", z)
         self.s = array("f", z)  # arc length at each vertex, m
         self.v = array("f", z)  # speed limit at each vertex after profiling, m/s
-        z = None
+        del z
         self.accel = 1.0
         self._top = 0.0
         self._half = 0.0
