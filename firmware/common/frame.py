@@ -15,10 +15,10 @@ FLAG_ACK_REQ = const(0x01)
 FLAG_AUTH = const(0x02)  # the host link's authenticated frames: a trailer before the CRC (common/auth.py)
 HEADER = const(4)
 MAX_PAYLOAD = const(32)
-AUTH_TRAILER = const(12)  # counter u32 + 8 bytes of MAC (common/auth.py)
+_AUTH_TRAILER = const(12)  # counter u32 + 8 bytes of MAC (common/auth.py; private: no other module reads it)
 MAX_BODY = const(HEADER + MAX_PAYLOAD + 2)
 MAX_WIRE = const(MAX_BODY + 3)  # COBS adds one byte (bodies are shorter than 254), plus the two delimiters
-MAX_WIRE_AUTH = const(MAX_WIRE + AUTH_TRAILER)
+MAX_WIRE_AUTH = const(MAX_WIRE + _AUTH_TRAILER)
 _MAX_COBS = const(MAX_BODY + 1)  # the most bytes a valid frame has between its delimiters
 PAYLOAD_AT = const(2 + HEADER)  # where encode() builds the payload in its output buffer
 
@@ -132,7 +132,7 @@ class Parser:
         self._schemas = schemas  # bytes/bytearray of 256: schema byte per msg_id
         self._sizes = sizes  # bytes/bytearray of 256: payload length per msg_id, 255 = unknown id
         self._flags = FLAG_ACK_REQ | FLAG_AUTH if auth else FLAG_ACK_REQ  # the flag bits this link knows
-        self._acc = bytearray(_MAX_COBS + AUTH_TRAILER if auth else _MAX_COBS)  # COBS bytes of the frame being
+        self._acc = bytearray(_MAX_COBS + _AUTH_TRAILER if auth else _MAX_COBS)  # COBS bytes of the frame being
         # received, decoded in place
         self._body = memoryview(self._acc)[1:]  # the decoded body: the first code byte is dropped
         self._n = 0
@@ -236,7 +236,7 @@ class Parser:
             return
         end = 1 + HEADER + size
         if vf & FLAG_AUTH:
-            end += AUTH_TRAILER
+            end += _AUTH_TRAILER
         if acc[4] != size or w != end + 1:
             self.bad_len += 1
             return
