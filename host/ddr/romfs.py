@@ -168,7 +168,7 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
         raise DdrError("no heap run for board %r: expected %s" % (board, UPY / (script + ".py")))
     with tempfile.TemporaryDirectory(prefix="ddr-heap-") as tmp:
         args = []
-        path = [str(UPY)]
+        path = [str(UPY), str(ROOT)]  # (ROOT: the simulator's board fakes, sim/; firmware stays under firmware/)
         if deploy == "romfs":
             args = [str(image or build(board, tmp, UNIX_ARCH).path)]
         elif deploy == "mpy":

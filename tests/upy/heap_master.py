@@ -8,7 +8,10 @@
 #          arrays and the lists they are made from), used_built (+ the goal, its path profiled), used_peak (the
 #          largest of the collected samples while it runs), and `helper`: the stand-in slave's own objects, left out
 #          of them all.
-#          The UART stand-in (its 256-byte ring, like the board's rxbuf) counts as the firmware's.
+#          The UART stand-in (its 256-byte ring, like the board's rxbuf) counts as the firmware's. The master as the
+#          board runs it with Wi-Fi and a display: the host link (a key, one client streaming POSE at 10 Hz) and the
+#          OLED page (on sim/oled_display's SSD1306) are built with the node.
+#   node-wired: the same without Wi-Fi and without a display (neither module imported).
 #   alloc: the slave link's receive and send paths: Parser.pump of TELEMETRY, SlaveLink.receive of HEARTBEAT and
 #          ACK, send_speed and send_heartbeat under micropython.heap_lock(); then SlaveLink.receive of a TELEMETRY
 #          frame, whose fixed-point to float conversions allocate on the unix port only, and windows of 220 whole
@@ -23,6 +26,7 @@ import sys
 
 # The stand-in for the clock is built into the board's firmware (time) and costs no heap there: loaded first.
 import board_fakes as F
+from sim import oled_display as D  # the SSD1306 and its bus (on the board: the frozen driver, and machine's C)
 
 FIRMWARE = ("master", "common")
 RUN_TICKS = 250  # 5 s of the goal at 50 Hz
@@ -189,7 +193,9 @@ def firmware_modules(image):
     return n
 
 
-def node_run(image):
+def node_run(image, wired=False):
+    """wired: the master without Wi-Fi and without a display (no wifi.json, no OLED answering): neither module is
+    imported, as on such a board (board.py imports them only to build them)."""
     # Everything runs inside this function, so that no new module global (a dict resize) lands in the figures.
     gc.collect()
     heap_total = gc.mem_free() + gc.mem_alloc()
@@ -205,6 +211,9 @@ def node_run(image):
     from common import messages as M
     from master import config, follow, goal, kinematics, odometry, paths, pins, slave_link, store  # noqa: F401
     from master import node as N
+    if not wired:
+        from common import auth, host_messages  # noqa: F401
+        from master import host_link, oled
 
     used_modules = used(free0, "heap_master layout modules:")
     # the stand-in slave: measured on its own and left out (the board's slave is another board)
@@ -216,10 +225,28 @@ def node_run(image):
     gc.collect()
     helper = f - gc.mem_free()
     N.MasterNode.reraise = True  # a MemoryError must fail the run, not turn into a FAULT
+    gc.collect()
+    f = gc.mem_free()
+    client = F.Socket()
+    listener = F.Listener([client])
+    i2c = D.QuietI2c()
+    gc.collect()
+    helper += f - gc.mem_free()
     node = N.MasterNode(uart, clock, None)
+    if not wired:  # as the board runs it: the host link on Wi-Fi with a key, and the OLED page on its display
+        node.host = host_link.HostLink(node, listener, auth.pads(bytes(32)), lambda n: bytes(n), 500)
+        node.oled = oled.build(D.SimDisplay, i2c)
     used_node = used(free0, "heap_master layout node:") - helper
     t = run_ms(node, slave, clock, 0, 400)  # BOOT: the slave heard, disarmed, its decode mode read
     assert node.mode == N.IDLE, (node.mode, node.fault, slave.frames)
+    if not wired:
+        assert node.host.clients == 1 and node.oled.refreshes > 0
+        stream = bytearray(frame.MAX_WIRE)
+        w = frame.encode(0x43, 0, bytes((10,)), 1, M.SCHEMAS[0x43], stream, 0)  # STREAM (host_messages)
+        client.feed(bytes(stream[:w]))  # the client asks for 10 Hz telemetry (its frames are the helper's)
+        stream = None
+        t = run_ms(node, slave, clock, t, t + 100)
+        assert node.host.conns[0].rate_hz == 10, node.host.frames
     node.arm()
     t = run_ms(node, slave, clock, t, t + 200)
     assert node.mode == N.ARMED and slave.mode == M.ARMED, (node.mode, node.fault, slave.mode)
@@ -251,15 +278,18 @@ def node_run(image):
     s = g.legs[len(g.legs) - 1].s
     assert s > 4.0, s  # most of the way round (6.3 m)
     assert node.link.telemetry >= RUN_TICKS, node.link.telemetry
+    if not wired:
+        assert client.written > 40 * 30, client.written  # POSE frames went out, 10 a second
+        assert i2c.writes > 0
     modules = firmware_modules(image)
     # the heap's block map (one letter a block, F a float): the host counts the floats still alive, which the
     # 64-bit port boxes on the heap and the ESP8266 keeps inside the object (REPR_C): no heap there
     print("heap_master layout:")
     micropython.mem_info(1)
     print("heap_master layout end")
-    print("heap_master node: ok; heap_total=%d free_start=%d image_heap=%d free0=%d helper=%d used_modules=%d "
+    print("heap_master node%s: ok; heap_total=%d free_start=%d image_heap=%d free0=%d helper=%d used_modules=%d "
           "used_node=%d used_path=%d used_built=%d used_peak=%d used_end=%d low_water=%d ticks=%d modules=%d "
-          "path_n=%d" % (heap_total, free_start, image_heap, free0, helper, used_modules, used_node, used_path,
+          "path_n=%d" % ("-wired" if wired else "", heap_total, free_start, image_heap, free0, helper, used_modules, used_node, used_path,
                           used_built, max(used_peak, used_end), used_end, free0 - low - helper, node.ticks, modules,
                           paths.MAX_POINTS))
 
@@ -400,14 +430,27 @@ def passes_run():
     from common import messages as M
     from master import goal, node as N, paths
 
+    from common import auth, host_messages as H
+    from master import host_link, oled
+
     clock = F.Clock((1 << 30) - 3000000)
     uart = FakeUart()
     slave = Slave(M, frame, uart, clock, 390)
     N.MasterNode.reraise = True
     node = N.MasterNode(uart, clock, None)
+    client = F.Socket()  # with the host link streaming to a client and the OLED refreshing, as on the board
+    node.host = host_link.HostLink(node, F.Listener([client]), auth.pads(bytes(32)), lambda n: bytes(n), 500)
+    i2c = D.QuietI2c()
+    node.oled = oled.build(D.SimDisplay, i2c)
     t = run_ms(node, slave, clock, 0, 400)
     assert node.mode == N.IDLE, node.mode
+    stream = bytearray(frame.MAX_WIRE)
+    client.feed(bytes(stream[:frame.encode(H.STREAM, 0, bytes((10,)), 1, M.SCHEMAS[H.STREAM], stream, 0)]))
+    t = run_ms(node, slave, clock, t, t + 1100)  # every frame the client gets sent once (each length's view made)
+    assert node.host.conns[0].rate_hz == 10
+    w0, p0 = client.written, i2c.writes
     t = window("IDLE", node, slave, clock, t, 220)
+    assert client.written > w0 and i2c.writes > p0, (client.written, i2c.writes)  # streaming and refreshing
     node.arm()
     t = run_ms(node, slave, clock, t, t + 200)
     assert node.mode == N.ARMED
@@ -419,8 +462,8 @@ def passes_run():
     print("heap_master passes: ok")
 
 
-if sys.argv[1] == "node":
-    node_run(sys.argv[2] if len(sys.argv) > 2 else None)
+if sys.argv[1] in ("node", "node-wired"):
+    node_run(sys.argv[2] if len(sys.argv) > 2 else None, sys.argv[1] == "node-wired")
 elif sys.argv[1] == "alloc":
     alloc_run()
     passes_run()
