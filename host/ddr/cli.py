@@ -638,10 +638,11 @@ def _this_machine():
 
 
 def cmd_console(args):
-    from ddr import console, console_slave, ports
+    from ddr import console, ports
 
     url = args.port or ports.default_port()
-    return console.run([console_slave.TABLE], url, open_link=console.open_serial(baudrate=args.baud))
+    tables, open_link, keepalive_hz = console.choose(url, args.key_file, baudrate=args.baud)
+    return console.run(tables, url, open_link=open_link, keepalive_hz=keepalive_hz)
 
 
 def cmd_monitor(args):
@@ -933,16 +934,21 @@ def build_parser():
                     "(the key's and the password's files as a placeholder folder)")
     pv.set_defaults(func=cmd_provision)
 
-    co = sub.add_parser("console", help="an interactive console for the slave: modes, speeds, gains, live telemetry",
+    co = sub.add_parser("console", help="an interactive console for the slave, or the master over its host link",
                         description="Commands for every message the host sends the slave (arm, speed, duty, gains, "
                         "config, estop, clear, ...), with names for modes, flags and results, Tab completion, history "
-                        "and a live telemetry view (watch). Commands come from stdin when it is not a terminal; the "
-                        "exit code is 1 if any of them failed. Leaving disarms an ARMED or BENCH slave.",
+                        "and a live telemetry view (watch). A socket:// port that answers with the master's HELLO "
+                        "gets the master's commands instead (status, arm, goto, path, circle, wait, stop, ...). "
+                        "Commands come from stdin when it is not a terminal; the exit code is 1 if any of them failed. "
+                        "Leaving disarms an ARMED or BENCH slave, or the robot if this console controls it.",
                         epilog="Example: ddr console --port /dev/ttyUSB0, or printf 'arm\\nspeed 10 10 --for 2\\n"
-                        "status\\n' | ddr console --port /dev/pts/3 (the path ddr sim serve prints)")
+                        "status\\n' | ddr console --port /dev/pts/3 (the path ddr sim serve prints), or "
+                        "ddr console --port socket://robot:2323 --key-file ~/.config/ddr/robot.key")
     co.add_argument("--port", metavar="URL", help="any pyserial URL: /dev/ttyUSB0, COM3, socket://robot:2323 "
                     "(default: the one USB serial port present)")
     co.add_argument("--baud", type=COUNT, default=115200, help="serial speed (default 115200, the slave's)")
+    co.add_argument("--key-file", metavar="FILE", help="the master's link key (default: $DDR_KEY_FILE, else "
+                    "~/.config/ddr/robot.key; none: the master's link is read-only)")
     co.set_defaults(func=cmd_console)
 
     mo = sub.add_parser("monitor", help="print every protocol frame that arrives on a port, one line each",

@@ -1,6 +1,6 @@
 # ddr console: command tables, the session (link, reconnect, keepalive, link-loss reporting) and its two front
 # ends: prompt_toolkit for a person (completion, history, a live status bar) and plain lines from a script.
-# The slave's commands are a table (ddr.console_slave); the master's plug in as another table.
+# The slave's commands are a table (ddr.console_slave), the master's another (ddr.console_master); choose() picks.
 import os
 import shlex
 import sys
@@ -33,14 +33,16 @@ class Command:
 
 
 class CommandTable:
-    """The commands for one board. status(session) is its part of the live status bar; on_exit(session) runs as
-    the console closes (the slave's disarms a moving robot)."""
+    """The commands for one board. status(session) is its part of the live status bar; on_start(session) runs once
+    the console has connected (the master's says when the link is read-only); on_exit(session) runs as the console
+    closes (the slave's disarms a moving robot)."""
 
-    def __init__(self, title, commands, status=None, on_exit=None):
+    def __init__(self, title, commands, status=None, on_exit=None, on_start=None):
         self.title = title
         self.commands = commands
         self.status = status
         self.on_exit = on_exit
+        self.on_start = on_start
 
 
 class Session:
@@ -49,7 +51,8 @@ class Session:
     HEARTBEATs from a thread so the slave's 500 ms link watchdog does not trip while a person types."""
 
     def __init__(self, tables, open_link, url, out=None, sleep=time.sleep, keepalive_hz=5.0):
-        self.tables = [CommandTable("console", BUILTINS)] + list(tables)
+        mine = {c.name for table in tables for c in table.commands}  # a board's command may stand for a builtin
+        self.tables = [CommandTable("console", [c for c in BUILTINS if c.name not in mine])] + list(tables)
         self.commands = {}
         for table in self.tables:
             for c in table.commands:
@@ -92,7 +95,7 @@ class Session:
 
     def lost(self):
         """Why the link is gone (the reader thread's error), or None while it works."""
-        return getattr(self.link, "_error", None) if self.link is not None else None
+        return getattr(self.link, "error", None) if self.link is not None else None
 
     def _report_lost(self, why):
         self.say("link lost: %s: %s (reconnect when it is back)" % (self.url, ports.plain_reason(why)))
@@ -310,12 +313,31 @@ def open_serial(ack_timeout_s=None, retries=None, baudrate=115200):
     return lambda url: SerialLink(url, **kw)
 
 
+def choose(url, key_file=None, baudrate=115200):
+    """(tables, open_link, keepalive_hz) for the board at url: the master's when a socket:// port answers with the
+    host link's HELLO (its key from key_file, else ddr.link.load_key's defaults), else the slave's."""
+    if url.startswith("socket://"):
+        from ddr import console_master
+        from ddr.link import load_key
+
+        key = load_key(key_file)
+        first = console_master.probe(url, key)
+        if first is not None:  # (RobotLink sends its own heartbeats, and only once it controls the robot)
+            return [console_master.TABLE], console_master.open_link(key, first), 0.0
+    from ddr import console_slave
+
+    return [console_slave.TABLE], open_serial(baudrate=baudrate), 5.0
+
+
 def run(tables, url, stdin=None, out=None, keepalive_hz=5.0, open_link=None, sleep=time.sleep):
     """ddr console: connect, then a prompt on a terminal or the commands in stdin; the exit code."""
     stdin = stdin or sys.stdin
     s = Session(tables, open_link or open_serial(), url, out=out, sleep=sleep, keepalive_hz=keepalive_hz)
     s.connect()  # LinkError (a DdrError): one line, exit 2
     try:
+        for table in s.tables:
+            if table.on_start is not None:
+                table.on_start(s)
         if stdin.isatty() and (out or sys.stdout).isatty():
             rc = s.run_interactive()
         else:

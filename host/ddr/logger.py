@@ -117,7 +117,7 @@ def attach(link):
 
 def link_error(link):
     """Why the link's reader stopped (a closed port, an unplugged cable), or None while it runs."""
-    err = getattr(link, "_error", None)
+    err = getattr(link, "error", None)
     thread = getattr(link, "_thread", None)
     if err is None and thread is not None and not thread.is_alive() and getattr(link, "_running", False):
         err = "the reader stopped"

@@ -1,15 +1,49 @@
 # ddr monitor: every frame decoded off a serial port (any pyserial URL), one line each, and the rejected-frame
-# counters on exit. Passive: it sends nothing, so it can sit on a line with a generic serial tool's adapter.
+# counters on exit. Passive: it sends nothing, so it can sit on a line with a generic serial tool's adapter. On the
+# master's host link (its first frame is HELLO) modes and faults are the master's.
 import os
 import sys
 import time
 
-from ddr import ports, wire_text
+from common import frame
+from common import host_messages as H
+from common import messages as M
+from ddr import ports, protocol, wire_text
 from ddr.errors import DdrError
 from ddr.link import Peer
 
 READ_CHUNK = 4096
 READ_TIMEOUT_S = 0.1  # how often --duration is checked when the line is quiet
+
+
+def _named(names, v):
+    return names[v] if 0 <= v < len(names) else "%d?" % v
+
+
+_YES_NO = ("no", "yes")
+# the master's numbers where they differ from the slave's (its HEARTBEAT carries the fault where the slave's has
+# status flags)
+_MASTER = {
+    (M.HEARTBEAT, "mode"): lambda v: _named(protocol.MASTER_MODES, v),
+    (M.HEARTBEAT, "status"): lambda v: _named(protocol.MASTER_FAULTS, v),
+    (H.POSE, "mode"): lambda v: _named(protocol.MASTER_MODES, v),
+    (H.POSE, "fault"): lambda v: _named(protocol.MASTER_FAULTS, v),
+    (H.HELLO, "has_key"): lambda v: _named(_YES_NO, v),
+    (H.HELLO, "controlled"): lambda v: _named(_YES_NO, v),
+    (H.HOST_STATS, "controlled"): lambda v: _named(("nobody", "you", "another"), v),
+}
+_MASTER_FIELD = {(M.HEARTBEAT, "status"): "fault"}
+
+
+def master_line(t_s, msg):
+    """A monitor line for a frame from the master's host link: its modes and faults by name."""
+    ack = " ack_req" if msg.flags & frame.FLAG_ACK_REQ else ""
+    fields = []
+    for n, v in zip(protocol.fields(msg.msg_id), msg.values):
+        f = _MASTER.get((msg.msg_id, n))
+        fields.append("%s=%s" % (_MASTER_FIELD.get((msg.msg_id, n), n),
+                                 f(v) if f else wire_text.field_text(msg.msg_id, n, v)))
+    return "%9.3f %-11s %-10s seq=%-3d %s%s" % (t_s, "from-master", msg.name, msg.seq, " ".join(fields), ack)
 
 
 def summary(peer, shown):
@@ -45,6 +79,7 @@ def run(url, count=None, duration=None, baudrate=115200, out=None, err=None, ser
     t0 = time.monotonic()
     shown = 0
     lost = None
+    master = False  # the master's host link: it says HELLO first
     try:
         while count is None or shown < count:
             if duration is not None and time.monotonic() - t0 >= duration:
@@ -61,7 +96,9 @@ def run(url, count=None, duration=None, baudrate=115200, out=None, err=None, ser
             peer.feed(data)  # the parser calls back per frame; lines are written here, outside the parser
             while peer.inbox and (count is None or shown < count):
                 msg = peer.inbox.popleft()
-                out.write(wire_text.frame_line(msg.t_rx - t0, msg) + "\n")
+                master = master or msg.msg_id == H.HELLO
+                line = master_line if master else wire_text.frame_line
+                out.write(line(msg.t_rx - t0, msg) + "\n")
                 shown += 1
             peer.inbox.clear()
             out.flush()
