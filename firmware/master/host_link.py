@@ -207,6 +207,11 @@ class HostLink:
         c = _Client(self, sock, self.pad, nonce)
         self.conns.append(c)
         self.clients = len(self.conns)
+        self._hello(c)
+
+    def _hello(self, c):
+        """HELLO: sent on accepting, and again to a client that sends one (its first may have been lost)."""
+        nonce = c.ver.nonce
         tx = c.tx
         struct.pack_into(H.FORMATS[H.HELLO], tx.payload, 0,
                          nonce[0] | (nonce[1] << 8) | (nonce[2] << 16) | (nonce[3] << 24),
@@ -336,6 +341,9 @@ class HostLink:
             return M.OK
         if msg_id == M.HEARTBEAT:
             return M.OK
+        if msg_id == H.HELLO:
+            self._hello(c)
+            return -1
         if msg_id == H.STREAM:
             return self._stream(c, body[4])
         if msg_id == M.GET_GAINS or msg_id == M.GET_CONFIG:

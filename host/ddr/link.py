@@ -102,9 +102,11 @@ class Peer:
             self.seq_gap += (seq - self._last_seq - 1) & 0xFF
         self._last_seq = seq
         msg = Message(msg_id, seq, flags, protocol.unpack(msg_id, body), self.clock())
-        if msg_id == H.HELLO:  # a new connection: its nonce, and counters begin again
-            self.nonce = struct.pack("<II", msg.values[0], msg.values[1])
-            self.counter = 0
+        if msg_id == H.HELLO:  # a new connection's nonce: counters begin again (a repeated HELLO changes nothing)
+            nonce = struct.pack("<II", msg.values[0], msg.values[1])
+            if nonce != self.nonce:
+                self.nonce = nonce
+                self.counter = 0
         self.received += 1
         self.inbox.append(msg)
         self.latest[msg_id] = msg
@@ -168,10 +170,10 @@ class SerialLink(Peer):
     def on_message(self, msg):
         self._cond.notify_all()  # the reader holds the lock while it feeds
 
-    def send(self, msg_id, values):
+    def send(self, msg_id, values, sign=None):
         """Fire and forget (SET_SPEED is never retried: a newer command supersedes it)."""
         with self._cond:  # the encoder's buffers and sequence number are shared with request()
-            data = self.frame(msg_id, values)
+            data = self.frame(msg_id, values, sign=sign)
         self._write(data)
 
     def _write(self, data):
@@ -203,7 +205,7 @@ class SerialLink(Peer):
                     return None
                 self._cond.wait(left)
 
-    def request(self, msg_id, values, reply_id=None, ack=None):
+    def request(self, msg_id, values, reply_id=None, ack=None, sign=None):
         """A state-changing message with ACK_REQ, retried with a fresh sequence number up to `retries` times;
         returns the ACK (or, with reply_id, the reply message). Raises LinkError on NAK or silence.
         ack: ask for an ACK along with a reply (the master answers a refused read with one)."""
@@ -218,7 +220,7 @@ class SerialLink(Peer):
 
         for _ in range(self.retries + 1):
             with self._cond:
-                data = self.frame(msg_id, values, ack=ack)
+                data = self.frame(msg_id, values, ack=ack, sign=sign)
                 seqs.add((self.tx.seq - 1) & 0xFF)
                 seen = self.received  # taken before writing, so a reply the reader handles first is not missed
             self._write(data)
@@ -291,6 +293,8 @@ class RobotLink(SerialLink):
         if key is not None:
             self.pad = auth.pads(key)
             self.sign = True
+        # the robot says HELLO on accepting, and again when asked (pyserial's open() may have thrown the first away)
+        self.send(H.HELLO, (0, 0, 0, 0, 0), sign=False)
         hello = self.wait_for(lambda m: m.msg_id == H.HELLO, hello_timeout_s, past=True, seen=0)
         if hello is None:
             self.close()
@@ -329,8 +333,8 @@ class RobotLink(SerialLink):
         return msg
 
     def ask(self, msg_id, values, reply_id):
-        """A read (unsigned): the reply, or one clear error."""
-        return self.request(msg_id, values, reply_id=reply_id, ack=True)
+        """A read, unsigned (a signed frame would take control): the reply, or one clear error."""
+        return self.request(msg_id, values, reply_id=reply_id, ack=True, sign=False)
 
     # commands
     def arm(self):
@@ -342,17 +346,18 @@ class RobotLink(SerialLink):
     def clear(self):
         return self.command(M.SET_MODE, (M.DISARMED, 1))
 
+    # stops and reads go unsigned: anyone may send them, and a signed frame would take control
     def stop(self):
-        return self.request(H.STOP, (0,))
+        return self.request(H.STOP, (0,), sign=False)
 
     def estop(self):
         """Sent three times (a lost frame must not lose a stop), then acknowledged."""
         for _ in range(2):
-            self.send(M.ESTOP, (0,))
-        return self.request(M.ESTOP, (0,))
+            self.send(M.ESTOP, (0,), sign=False)
+        return self.request(M.ESTOP, (0,), sign=False)
 
     def stream(self, rate_hz):
-        return self.request(H.STREAM, (rate_hz,))
+        return self.request(H.STREAM, (rate_hz,), sign=False)
 
     def goto(self, x_m, y_m, heading_rad=None):
         return self.command(H.GOTO, (_mm(x_m), _mm(y_m), 0 if heading_rad is None else round(heading_rad * 1000),

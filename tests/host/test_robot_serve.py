@@ -48,6 +48,8 @@ def test_a_host_drives_the_served_robot_over_tcp_and_losing_it_stops_the_robot(s
     try:
         assert link.robot_has_key
         link.stream(10)
+        stats = link.wait_for(lambda m: m.msg_id == H.HOST_STATS, 3.0)
+        assert stats is not None and stats.fields()["controlled"] == 0  # reading with the key takes no control
         link.arm()
         pose_when(link, lambda f: f["mode"] == mnode.ARMED, 5.0)
         link.follow([(0.0, 0.0), (0.4, 0.0), (0.4, 0.3)], "path")

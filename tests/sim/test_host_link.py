@@ -228,3 +228,13 @@ def test_a_client_that_reads_nothing_costs_the_robot_nothing():
     r.run(2.0)
     h = r.master.host
     assert h.dropped > 30 and r.node.mode == mnode.IDLE and r.master.node.overruns == 0
+
+
+def test_a_client_that_asks_gets_its_hello_again_with_the_same_nonce(robot):
+    r, lst = robot
+    c = Client(r, lst)
+    nonce = c.peer.nonce
+    c.send(H.HELLO, (0, 0, 0, 0, 0), sign=False, ack=False)
+    hellos = c.of(H.HELLO)
+    assert len(hellos) == 2 and hellos[0].values == hellos[1].values and c.peer.nonce == nonce
+    assert c.ack(M.SET_MODE, (M.ARMED, 0)) == M.OK  # the counter carried on: nothing refused as stale
