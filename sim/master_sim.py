@@ -5,7 +5,7 @@
 # the loop idling), each byte read, each frame handled, each frame written. Passes with nothing to do (no byte
 # waiting, the tick not due) are fast-forwarded, never beyond `horizon` (what is known of the line from the slave).
 import math
-import random
+import os
 
 from common import auth
 from common import messages as M
@@ -18,14 +18,15 @@ from sim.uart import SimUart
 BACKGROUND_STEP_US = 1000.0  # with a host link or a display, idle passes are fast-forwarded at most this far
 START_TICKS = (1 << 30) - 2_000_000  # its own clock, 1 s away from the slave's: they never share a phase
 _RX_PATH = {M.TELEMETRY: "master_rx_TELEMETRY", M.HEARTBEAT: "master_rx_HEARTBEAT", M.ACK: "master_rx_ACK"}
-# the host link's work, from its counters: socket reads, HMAC checks, frames handled, frames sent, goals planned
+# the host link's work, from its counters: socket reads, HMAC checks, frames handled (whatever their result, and
+# frames its parsers rejected), frames sent, goals planned
 _HOST_PATHS = ("master_host_read", "master_host_auth", "master_host_rx", "master_host_tx", "master_host_plan")
 _TX_PATH = {M.SET_SPEED: "master_tx_SET_SPEED", M.HEARTBEAT: "master_tx_HEARTBEAT"}
 
 
 class MasterSim:
     def __init__(self, rx_line, tx_line, config=None, cpu="central", cpu_factor=1.0, start_ticks_us=START_TICKS,
-                 exact_passes=False, listener=None, key=None, seed=0, oled=False):
+                 exact_passes=False, listener=None, key=None, oled=False):
         """rx_line: the slave's line to the master; tx_line: the master's to the slave (sim.uart.UartLine).
         listener: the host link's listening socket (sim/net.py), key: its link key (None: read-only); oled: an
         SSD1306 on the I2C bus (its panel's RAM: self.i2c.ram)."""
@@ -36,9 +37,9 @@ class MasterSim:
         self.node = MasterNode(self.uart, self.clock, self.config)
         self.host = None
         if listener is not None:
-            rng = random.Random(seed)
-            self.host = HostLink(self.node, listener, None if key is None else auth.pads(key),
-                                 lambda n: bytes(rng.getrandbits(8) for _ in range(n)),
+            # nonces from os.urandom, as on the board: seeded ones would repeat from run to run, and a session
+            # recorded on one run would replay on the next
+            self.host = HostLink(self.node, listener, None if key is None else auth.pads(key), os.urandom,
                                  self.node.cfg["host_timeout_ms"])
             self.node.host = self.host
         self.i2c = None
@@ -104,7 +105,7 @@ class MasterSim:
         running = node.mode == RUNNING  # (a tick that ends the goal ran the follower all the same)
         host = self.host
         if host is not None:
-            h0 = (host.reads, host.checked, host.frames + host.refused, host.sent, host.planned)
+            h0 = (host.reads, host.checked, host.handled, host.sent, host.planned)
         node.oled_unit = 0
         ticked = node.poll()
         cpu.passes += 1
@@ -123,7 +124,7 @@ class MasterSim:
         if node.oled_unit:
             work += c("master_oled_line") if node.oled_unit == 1 else c("master_oled_page") + c("master_oled_i2c")
         if host is not None:
-            now = (host.reads, host.checked, host.frames + host.refused, host.sent, host.planned)
+            now = (host.reads, host.checked, host.handled, host.sent, host.planned)
             for path, a, b in zip(_HOST_PATHS, h0, now):
                 if b > a:
                     work += c(path, b - a)

@@ -43,7 +43,7 @@ class RobotSim:
         if uart_faults_up:
             self.slave.up.faults.update(uart_faults_up)
         self.master = MasterSim(self.slave.up, self.slave.down, master_config, cpu=cpu, cpu_factor=cpu_factor,
-                                listener=listener, key=key, seed=seed, oled=oled)
+                                listener=listener, key=key, oled=oled)
         self.x, self.y, self.theta = pose
         self.master.node.odometry.set_pose(*pose)
         self._phi = self.slave.wheel_angles(0.0)

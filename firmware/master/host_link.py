@@ -33,6 +33,10 @@ _ACCEPT_MS = const(250)  # new connections looked for this often
 _HEARTBEAT_MS = const(500)  # HEARTBEAT to every client (a host calls the robot lost after 1 s without)
 _STATS_MS = const(1000)  # HOST_STATS to every streaming client
 _STILL_RAD_S = 0.5  # after losing its controller the slave is disarmed once both wheels are below this
+_IDLE_MS = const(5000)  # a client that is not in control and sends no valid frame this long is closed (RobotLink
+# sends a heartbeat every second); a full house also closes its longest-silent such client for a newcomer
+_STRIKES = const(10)  # frames refused (or rejected by the parser) in one second that close a client's connection
+_OBSERVER_HZ = const(10)  # the most a client not in control may stream: the rest is kept for the controller
 # kinds of PATH_BEGIN
 _POINTS_STOP = const(0)
 _POINTS_PASS = const(1)
@@ -59,6 +63,10 @@ class _Client:
         self.period_ms = 0
         self.next_ms = 0
         self.last_auth_ms = 0
+        self.last_rx_ms = link.clock.ticks_ms()  # last valid frame
+        self.strikes = 0  # refusals and parser rejections this second
+        self.rejected = 0  # the parser's count when strikes were last taken
+        self.hellos = 0  # HELLOs asked for: one answered
         self.last_id = -1
         self.last_seq = -1
         self.last_result = -1
@@ -106,7 +114,9 @@ class HostLink:
         self.refused = 0  # every refusal: the three above and BUSY
         self.dropped = 0  # frames to a client that its socket did not take
         self.lost_controller = 0
+        self.kicked = 0  # connections closed for their refusals or their silence
         self.reads = 0
+        self.handled = 0  # frames handled, whatever their result, and frames the parsers rejected
         self.checked = 0  # authenticated frames checked (each an HMAC)
         self.sent = 0
         self.planned = 0  # goals built (a path's planning is the dearest thing a command does)
@@ -127,7 +137,6 @@ class HostLink:
             self._accept_ms = now
             self._accept()
         buf = self._buf
-        checked = self.checked
         for c in self.conns:
             self.reads += 1
             try:
@@ -138,11 +147,20 @@ class HostLink:
                 continue
             if n == 0:
                 c.closed = True
-            else:
-                c.parser.feed(buf, n)
+                continue
+            handled = self.handled
+            c.parser.feed(buf, n)
+            bad = c.parser.rejected() - c.rejected
+            if bad:
+                c.rejected += bad
+                c.strikes += bad
+                self.handled += bad
+            if c.strikes > _STRIKES:
+                c.closed = True  # a peer that floods refusals or garbage is not served
+                self.kicked += 1
+            if self.handled != handled and self.collect is not None:
+                self.collect()  # (what a frame left: an HMAC's objects, a tuple of fields)
         self._drop_closed()
-        if self.checked != checked and self.collect is not None:
-            self.collect()
         return True
 
     def tick(self):
@@ -156,11 +174,12 @@ class HostLink:
             self._release()
         if self._disarm_when_still:
             s = node.link.speed
-            if node.mode != 2 and node.mode != 3:  # (ARMED, RUNNING): someone else has moved it on
+            if node.mode == 2 or node.mode == 3:  # ARMED, RUNNING: disarmed once the wheels are still
+                if -_STILL_RAD_S < s[0] < _STILL_RAD_S and -_STILL_RAD_S < s[1] < _STILL_RAD_S:
+                    self._disarm_when_still = False
+                    node.disarm()
+            elif node.mode != 1 or node._want < 0:  # (IDLE with an arm in flight: wait for it to land)
                 self._disarm_when_still = False
-            elif -_STILL_RAD_S < s[0] < _STILL_RAD_S and -_STILL_RAD_S < s[1] < _STILL_RAD_S:
-                self._disarm_when_still = False
-                node.disarm()
         if self._relay is not None and not node.link.busy():
             self._relay_done()
         if not self.conns:
@@ -172,6 +191,12 @@ class HostLink:
         if stats:
             self._stats_ms = now
         for c in self.conns:
+            if stats:
+                c.strikes = 0
+            if c is not self.controller and clock.ticks_diff(now, c.last_rx_ms) > _IDLE_MS:
+                c.closed = True  # silent and not in control: its slot is for someone else
+                self.kicked += 1
+                continue
             if c.rate_hz and clock.ticks_diff(now, c.next_ms) >= 0:
                 c.next_ms = clock.ticks_add(c.next_ms, c.period_ms)
                 if clock.ticks_diff(now, c.next_ms) >= 0:  # fallen behind: start again from now
@@ -197,11 +222,20 @@ class HostLink:
             return
         sock = got[0]
         if len(self.conns) >= _MAX_CLIENTS:
-            try:
-                sock.close()
-            except OSError:
-                pass
-            return
+            old = None  # the newcomer may be the one that must stop the robot: the longest-silent observer goes
+            for c in self.conns:
+                if c is not self.controller and (old is None or
+                                                 self.clock.ticks_diff(c.last_rx_ms, old.last_rx_ms) < 0):
+                    old = c
+            if old is None:
+                try:
+                    sock.close()
+                except OSError:
+                    pass
+                return
+            old.closed = True
+            self.kicked += 1
+            self._drop_closed()
         sock.setblocking(False)
         nonce = self.urandom(auth.NONCE_LEN)
         c = _Client(self, sock, self.pad, nonce)
@@ -210,13 +244,15 @@ class HostLink:
         self._hello(c)
 
     def _hello(self, c):
-        """HELLO: sent on accepting, and again to a client that sends one (its first may have been lost)."""
+        """HELLO: sent on accepting, and once more to a client that asks (its first may have been lost)."""
         nonce = c.ver.nonce
         tx = c.tx
-        struct.pack_into(H.FORMATS[H.HELLO], tx.payload, 0,
-                         nonce[0] | (nonce[1] << 8) | (nonce[2] << 16) | (nonce[3] << 24),
-                         nonce[4] | (nonce[5] << 8) | (nonce[6] << 16) | (nonce[7] << 24),
-                         0 if self.pad is None else 1, 1 if self.controller is not None else 0, _MAX_RATE_HZ)
+        p = tx.payload
+        for i in range(auth.NONCE_LEN):  # byte by byte: as two u32s it would make big ints (heap) on the board
+            p[i] = nonce[i]
+        p[8] = 0 if self.pad is None else 1
+        p[9] = 1 if self.controller is not None else 0
+        p[10] = _MAX_RATE_HZ
         self._write(c, tx.finish(H.HELLO))
 
     def _drop_closed(self):
@@ -242,7 +278,7 @@ class HostLink:
         self.controlled = False
         self.lost_controller += 1
         node = self.node
-        if node.mode == 3 or node.mode == 2:  # RUNNING, ARMED
+        if node.mode == 3 or node.mode == 2 or (node.mode == 1 and node._want == M.ARMED):  # RUNNING, ARMED, arming
             node.stop()
             self._disarm_when_still = True
 
@@ -295,6 +331,8 @@ class HostLink:
 
     def _frame(self, c, msg_id, seq, flags, body, n):
         ack = flags & frame.FLAG_ACK_REQ
+        self.handled += 1
+        c.last_rx_ms = self.clock.ticks_ms()
         if seq == c.last_seq and msg_id == c.last_id:  # a link duplicate: answered as before, not applied again
             if ack and c.last_result >= 0:
                 self._ack(c, msg_id, seq, c.last_result)
@@ -306,8 +344,10 @@ class HostLink:
         if result >= 0:
             if result == M.OK:
                 self.frames += 1
-            elif result == H.AUTH or result == H.BUSY:
-                self.refused += 1
+            else:
+                c.strikes += 1
+                if result == H.AUTH or result == H.BUSY:
+                    self.refused += 1
             if ack:
                 self._ack(c, msg_id, seq, result)
 
@@ -330,6 +370,7 @@ class HostLink:
             if self.controller is None:
                 self.controller = c
                 self.controlled = True
+                self._disarm_when_still = False  # a new controller: the last one's leaving settles nothing now
             if self.controller is c:
                 c.last_auth_ms = self.clock.ticks_ms()
         # anyone, authenticated or not: stop, read, choose a stream
@@ -342,7 +383,9 @@ class HostLink:
         if msg_id == M.HEARTBEAT:
             return M.OK
         if msg_id == H.HELLO:
-            self._hello(c)
+            c.hellos += 1
+            if c.hellos == 1:
+                self._hello(c)
             return -1
         if msg_id == H.STREAM:
             return self._stream(c, body[4])
@@ -378,11 +421,12 @@ class HostLink:
         return M.UNSUPPORTED
 
     def _stream(self, c, rate):
+        """A client not in control streams at most _OBSERVER_HZ, so that another always has the rest."""
         others = 0
         for o in self.conns:
             if o is not c:
                 others += o.rate_hz
-        if rate + others > _MAX_RATE_HZ:
+        if rate + others > _MAX_RATE_HZ or (c is not self.controller and rate > _OBSERVER_HZ):
             return M.BAD_ARG
         c.rate_hz = rate
         if rate:
@@ -505,7 +549,5 @@ def _curve_goal(planner, pose, make, *args):
 
 
 def _zigzag_goal(planner, pose, legs, leg_m, corner_deg, rounded):
-    if not 1 <= legs <= 40 or not 10 <= corner_deg <= 170:
-        raise ValueError("zig-zag: 1 to 40 legs, corners of 10 to 170 degrees")
     xs, ys = paths.zigzag_points(legs, leg_m, corner_deg, pose[0], pose[1], pose[2])
     return planner.path(pose, xs, ys, None, "zigzag", "round" if rounded else "stop")

@@ -137,6 +137,8 @@ class SerialLink(Peer):
         self.ack_timeout_s = ack_timeout_s
         self.retries = retries
         self._cond = threading.Condition()
+        self._tx = threading.Lock()  # a frame is built and written under it: sequence numbers and counters go out
+        # in the order they were taken (a signed frame overtaken by a later counter is refused as stale)
         self._running = True
         self._error = None
         self._thread = threading.Thread(target=self._reader, name="ddr-link-reader", daemon=True)
@@ -172,9 +174,10 @@ class SerialLink(Peer):
 
     def send(self, msg_id, values, sign=None):
         """Fire and forget (SET_SPEED is never retried: a newer command supersedes it)."""
-        with self._cond:  # the encoder's buffers and sequence number are shared with request()
-            data = self.frame(msg_id, values, sign=sign)
-        self._write(data)
+        with self._tx:
+            with self._cond:  # the encoder's buffers and sequence number are shared with request()
+                data = self.frame(msg_id, values, sign=sign)
+            self._write(data)
 
     def _write(self, data):
         import serial
@@ -219,11 +222,12 @@ class SerialLink(Peer):
             return reply_id is not None and m.msg_id == reply_id and (side is None or m.values[0] == side)
 
         for _ in range(self.retries + 1):
-            with self._cond:
-                data = self.frame(msg_id, values, ack=ack, sign=sign)
-                seqs.add((self.tx.seq - 1) & 0xFF)
-                seen = self.received  # taken before writing, so a reply the reader handles first is not missed
-            self._write(data)
+            with self._tx:
+                with self._cond:
+                    data = self.frame(msg_id, values, ack=ack, sign=sign)
+                    seqs.add((self.tx.seq - 1) & 0xFF)
+                    seen = self.received  # taken before writing, so a reply the reader handles first is not missed
+                self._write(data)
             msg = self.wait_for(answer, self.ack_timeout_s, seen=seen)
             if msg is None:
                 if self._error:
@@ -310,12 +314,17 @@ class RobotLink(SerialLink):
         self._hb.start()
 
     def _heartbeats(self):
+        """Signed at 5 Hz while in control (the robot stops without them); unsigned once a second otherwise (a
+        client that says nothing for 5 s loses its connection, and a signed one would take control)."""
+        k = 0
         while not self._hb_stop.wait(self.HEARTBEAT_S):
-            if self.controlling and not self._error:
-                try:
-                    self.send(M.HEARTBEAT, (0, 0, 0, 0))
-                except LinkError:
-                    return
+            k += 1
+            if self._error or not (self.controlling or k % 5 == 0):
+                continue
+            try:
+                self.send(M.HEARTBEAT, (0, 0, 0, 0), sign=True if self.controlling else False)
+            except LinkError:
+                return
 
     def command(self, msg_id, values):
         """A signed, acknowledged command; the robot is ours from its ACK on."""

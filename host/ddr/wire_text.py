@@ -1,6 +1,7 @@
 # Messages as people read them: modes, flag bits, ACK results, ERROR codes and enumerated fields by name, and one
 # line per frame (ddr monitor, ddr console). ddr.protocol owns the message and field names; this owns the wording.
 from common import frame
+from common import host_messages as H
 from common import messages as M
 from ddr import protocol
 
@@ -65,6 +66,8 @@ _ENUMS = {
     (None, "estimator"): lambda v: _named(ESTIMATORS, v),
     (None, "awc"): lambda v: _named(AWC_MODES, v),
     (M.LINK_STATS, "uart_overrun"): lambda v: "n/a" if v == 0xFFFF else str(v),
+    (H.POSE, "mode"): lambda v: _named(protocol.MASTER_MODES, v),  # POSE is the master's: its modes, its faults
+    (H.POSE, "fault"): lambda v: _named(protocol.MASTER_FAULTS, v),
 }
 
 

@@ -127,8 +127,9 @@ def test_one_controller_at_a_time_and_anyone_may_stop_it(robot):
     assert b.ack(H.STOP, (0,), sign=False) == M.OK
     assert r.node.mode == mnode.ARMED and r.node.goal is None
     third = lst.connect()
-    r.run(0.3)
-    assert third.closed  # MAX_CLIENTS: a third connection is closed at once
+    a.heartbeats(0.4)
+    # two connections at most: the newcomer takes the place of the observer, never of the controller
+    assert not third.closed and b.sock.closed and r.master.host.controller is not None
 
 
 def upload(c, pts, kind=2, crc=None):
@@ -169,15 +170,79 @@ def test_a_path_is_checked_before_it_moves_and_then_driven_to_its_end(robot):
 def test_streams_share_a_budget_and_arrive_at_their_rate(robot):
     r, lst = robot
     a, b = Client(r, lst), Client(r, lst)
+    assert a.ack(H.STREAM, (15,), sign=False) == M.BAD_ARG  # not in control: at most 10 Hz
+    assert a.ack(M.HEARTBEAT, (0, 0, 0, 0)) == M.OK  # a signed frame: a takes control
     assert a.ack(H.STREAM, (15,), sign=False) == M.OK
-    assert b.ack(H.STREAM, (10,), sign=False) == M.BAD_ARG  # 25 > MAX_RATE_HZ together
+    assert b.ack(H.STREAM, (10,), sign=False) == M.BAD_ARG  # 25 > 20 Hz together
     assert b.ack(H.STREAM, (5,), sign=False) == M.OK
     a.pump()
     n0 = len(a.of(H.POSE)), len(b.of(H.POSE))
-    r.run(2.0)
-    a.pump()
+    a.heartbeats(2.0)
     b.pump()
     assert abs(len(a.of(H.POSE)) - n0[0] - 30) <= 2 and abs(len(b.of(H.POSE)) - n0[1] - 10) <= 2
+
+
+def test_a_keyless_observer_cannot_take_the_whole_stream_budget(robot):
+    r, lst = robot
+    observer, controller = Client(r, lst, key=None), Client(r, lst)
+    assert observer.ack(H.STREAM, (20,), sign=False) == M.BAD_ARG
+    assert observer.ack(H.STREAM, (10,), sign=False) == M.OK
+    assert controller.ack(H.STREAM, (10,), sign=False) == M.OK  # the other 10 Hz are still there
+
+
+def test_two_silent_connections_cannot_lock_out_a_third_that_must_stop_the_robot(robot):
+    r, lst = robot
+    c = start_circle(r, lst)
+    squatters = [lst.connect(), lst.connect()]  # connect and say nothing
+    c.heartbeats(0.6)
+    h = r.master.host
+    newcomer = Client(r, lst, key=None)  # the longest-silent observer made room
+    assert newcomer.peer.nonce is not None and h.kicked >= 1
+    assert newcomer.ack(H.STOP, (0,), sign=False) == M.OK
+    assert r.node.mode == mnode.ARMED and r.node.goal is None
+    c.heartbeats(6.0)  # and silent observers are closed after 5 s
+    assert all(s.closed for s in squatters)
+    assert h.controller is not None  # the controller, heard all along, keeps its slot
+
+
+def test_a_peer_flooding_refused_frames_is_cut_off_before_it_costs_the_loop(robot):
+    r, lst = robot
+    c = start_circle(r, lst, laps=3)
+    c.send(M.HEARTBEAT, (0, 0, 0, 0), ack=False, run_s=0.001)  # (fresh: a client's connecting takes 0.3 s)
+    flood = Client(r, lst, key=None)
+    h = r.master.host
+    for _ in range(40):  # unsigned GOTOs: each refused (AUTH) and answered
+        flood.sock.send(flood.peer.frame(H.GOTO, (0, 0, 0, 0), ack=True, sign=False))
+    c.heartbeats(1.0)
+    assert flood.sock.closed and h.kicked == 1
+    assert r.node.mode == mnode.RUNNING and r.node.overruns == 0
+    c.send(M.HEARTBEAT, (0, 0, 0, 0), ack=False, run_s=0.001)
+    garbage = Client(r, lst, key=None)
+    garbage.sock.send(b"\x05\x11\x22\x33\x44\x00" * 100)  # short frames that fail their checks
+    c.heartbeats(1.0)
+    assert garbage.sock.closed and r.node.mode == mnode.RUNNING
+
+
+def test_a_controller_that_leaves_while_its_arm_is_in_flight_leaves_it_disarmed(robot):
+    r, lst = robot
+    c = Client(r, lst)
+    c.sock.send(c.peer.frame(M.SET_MODE, (M.ARMED, 0), ack=True, sign=True))
+    r.run(0.045)  # the arm accepted, its SET_MODE not yet answered by the slave
+    c.sock.close()
+    r.run(1.0)
+    assert r.node.mode == mnode.IDLE and r.slave.node.mode == M.DISARMED
+
+
+def test_the_last_controllers_leaving_does_not_disarm_the_next_one(robot):
+    r, lst = robot
+    a = start_circle(r, lst)
+    a.sock.close()
+    r.run(0.05)  # lost, the wheels still turning
+    b = Client(r, lst)
+    assert r.node.mode == mnode.ARMED  # still braking: armed, nobody in control
+    assert b.ack(H.GOTO, (int(r.node.pose()[0] * 1000) + 300, int(r.node.pose()[1] * 1000), 0, 0)) == M.OK
+    b.heartbeats(3.0)
+    assert r.node.mode == mnode.ARMED and r.node.goals_done >= 1  # reached and still armed: b's robot
 
 
 def test_gains_and_configuration_are_relayed_to_the_slave_bit_exact(robot):
@@ -224,10 +289,10 @@ def test_a_client_that_reads_nothing_costs_the_robot_nothing():
     r = RobotSim(listener=lst, key=KEY)
     r.run(0.6)
     c = Client(r, lst)
-    c.sock.send(c.peer.frame(H.STREAM, (20,), ack=False, sign=False))
+    c.sock.send(c.peer.frame(H.STREAM, (10,), ack=False, sign=False))
     r.run(2.0)
     h = r.master.host
-    assert h.dropped > 30 and r.node.mode == mnode.IDLE and r.master.node.overruns == 0
+    assert h.dropped > 15 and r.node.mode == mnode.IDLE and r.master.node.overruns == 0
 
 
 def test_a_client_that_asks_gets_its_hello_again_with_the_same_nonce(robot):
