@@ -31,6 +31,14 @@ SEED = _number(int, 0)
 COUNT = _number(int, 1)
 
 
+def BAUD(text):
+    """An argparse type: a serial speed pyserial and a UART can take, 50 to 4000000 baud."""
+    v = _number(int)(text)
+    if not 50 <= v <= 4000000:
+        raise argparse.ArgumentTypeError("must be a serial speed from 50 to 4000000 baud: %r" % text)
+    return v
+
+
 class _Renamed(argparse._StoreAction):
     """A value option whose first spelling is its name; the others are old spellings that still work for one release
     and say so on stderr."""
@@ -946,7 +954,7 @@ def build_parser():
                         "ddr console --port socket://robot:2323 --key-file ~/.config/ddr/robot.key")
     co.add_argument("--port", metavar="URL", help="any pyserial URL: /dev/ttyUSB0, COM3, socket://robot:2323 "
                     "(default: the one USB serial port present)")
-    co.add_argument("--baud", type=COUNT, default=115200, help="serial speed (default 115200, the slave's)")
+    co.add_argument("--baud", type=BAUD, default=115200, help="serial speed (default 115200, the slave's)")
     co.add_argument("--key-file", metavar="FILE", help="the master's link key (default: $DDR_KEY_FILE, else "
                     "~/.config/ddr/robot.key; none: the master's link is read-only)")
     co.set_defaults(func=cmd_console)
@@ -959,7 +967,7 @@ def build_parser():
                         epilog="Example: ddr monitor --port /dev/ttyUSB0 --count 20, or ddr monitor --port "
                         "socket://robot:2323 | grep TELEMETRY")
     mo.add_argument("--port", metavar="URL", help="any pyserial URL (default: the one USB serial port present)")
-    mo.add_argument("--baud", type=COUNT, default=115200, help="serial speed (default 115200)")
+    mo.add_argument("--baud", type=BAUD, default=115200, help="serial speed (default 115200)")
     mo.add_argument("--count", type=COUNT, help="stop after N frames (default: run until Ctrl-C)")
     mo.add_argument("--duration", type=POSITIVE, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
     mo.set_defaults(func=cmd_monitor)
