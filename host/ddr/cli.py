@@ -260,8 +260,7 @@ def cmd_sim_run(args):
         raise DdrError("--%s is for the robot scenarios (%s)" % (robot_only[0].replace("_", "-"),
                                                                  ", ".join(robotrun.SCENARIOS)))
     motors = models.load_model(args.model) if args.model else None
-    if args.target is not None:
-        simrun.check_target(args.scenario, args.target, motors)
+    simrun.check_target(args.scenario, args.target, motors)  # (the default target too: a slow model's bound is lower)
     cfg = _sim_config(args, models.load_gains(args.gains) if args.gains else None)
     result, trace = simrun.run(args.scenario, args.awc, args.target, args.seed, cfg, motors, cpu=args.cpu,
                                cpu_factor=args.cpu_factor)
@@ -711,8 +710,9 @@ def build_parser():
     run.add_argument("--w-max", type=POSITIVE, help="robot scenarios: the master's wheel-speed bound, rad/s (default: "
                      "the slave's rated 40, or what the motor model reaches at full duty where lower; above that "
                      "the position loop asks for more than the wheels give, the anti-windup's regime)")
-    run.add_argument("--target", type=FINITE, help="velocity-step target, rad/s, non-zero and within the motors' "
-                     "bound (default 45; the placeholder motor's bound is 50)")
+    run.add_argument("--target", type=FINITE, help="velocity-step target, rad/s: 1 <= |target| (a smaller step "
+                     "measures the noise) and within the motors' bound (default 45; the placeholder motor's bound is "
+                     "50)")
     run.add_argument("--awc", choices=AWC_CHOICES, default="static", help="anti-windup (default static)")
     run.add_argument("--decode", type=int, choices=(1, 2, 4), help="encoder decode mode (default: firmware's)")
     run.add_argument("--estimator", choices=("pll", "ma"), help="speed estimator (default: firmware's)")
@@ -840,7 +840,9 @@ def build_parser():
     serve.add_argument("--store", metavar="PATH", help="the slave's settings file (default: a fresh temporary one)")
     serve.add_argument("--robot", action="store_true", help="both boards: the master's host link on --tcp")
     serve.add_argument("--tcp", type=_number(int, 0), metavar="PORT",
-                       help="TCP port on 127.0.0.1 (0: any free one; default: none for the slave, 2323 for the robot)")
+                       help="TCP port on 127.0.0.1 (0: any free one; default: none for the slave, 2323 for the robot); "
+                            "the slave's pty and TCP port share its one UART: both hear it, two hosts "
+                            "talking at once interleave")
     serve.add_argument("--speed", type=_number(float, 0.1), default=1.0, metavar="X",
                        help="simulated seconds per wall-clock second (default 1)")
     serve.add_argument("--key-file", metavar="PATH",

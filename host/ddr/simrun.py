@@ -14,25 +14,38 @@ def bound_rad_s(motors=None):
                for side in ("l", "r"))
 
 
+STEP_TARGET_RAD_S = 45.0  # velocity-step's default target
+STEP_TARGET_MIN_RAD_S = 1.0  # below it a step is lost in the speed estimate's noise (0.001 rad/s read 475 % overshoot)
+
+
 def check_target(name, target, motors=None):
-    """A step's target: velocity-step only, non-zero (a step to 0 from rest measures nothing: 467 % 'overshoot' of
-    the noise) and within the model's bound (beyond it the wheels never get there)."""
+    """A step's target (None: the default, 45 rad/s): velocity-step only, at least 1 rad/s (a smaller step measures
+    the noise, not the loop) and within the model's bound (beyond it the wheels never get there)."""
     if name not in scenarios.SCENARIOS:
         raise DdrError("unknown scenario %r: choose one of %s" % (name, ", ".join(sorted(scenarios.SCENARIOS))))
     bound = bound_rad_s(motors)
     if name != "velocity-step":
+        if target is None:
+            return
         raise DdrError("--target is for the velocity-step scenario: windup asks 1.3 x the model's bound (%g rad/s), "
                        "then 0.5 x" % bound)
-    if target == 0 or abs(target) > bound:
-        raise DdrError("--target %g rad/s: a step needs a target with 0 < |target| <= %g rad/s (the motors' bound, "
-                       "the model's omega_max_rad_s)" % (target, bound))
+    if target is None:
+        if STEP_TARGET_RAD_S > bound:
+            raise DdrError("velocity-step's default target, %g rad/s, is beyond the motors' bound of %g rad/s (the "
+                           "model's omega_max_rad_s): give --target within it, e.g. --target %g"
+                           % (STEP_TARGET_RAD_S, bound, round(0.9 * bound, 1)))
+        return
+    if not STEP_TARGET_MIN_RAD_S <= abs(target) <= bound:
+        raise DdrError("--target %g rad/s: a step needs %g <= |target| <= %g rad/s (below %g rad/s the speed "
+                       "estimate's noise swamps the step; %g is the motors' bound, the model's omega_max_rad_s)"
+                       % (target, STEP_TARGET_MIN_RAD_S, bound, STEP_TARGET_MIN_RAD_S, bound))
 
 
 def make_scenario(name, target=None, omega_max=None):
     if name not in scenarios.SCENARIOS:
         raise DdrError("unknown scenario %r: choose one of %s" % (name, ", ".join(sorted(scenarios.SCENARIOS))))
     if name == "velocity-step":
-        return scenarios.velocity_step(45.0 if target is None else target)
+        return scenarios.velocity_step(STEP_TARGET_RAD_S if target is None else target)
     return scenarios.windup(omega_max if omega_max is not None else DEFAULT_MOTOR["omega_max_rad_s"])
 
 
@@ -41,8 +54,7 @@ def run(name, awc="static", target=None, seed=0, config=None, motors=None, irq=N
     cfg = dict(config or {})
     cfg["awc"] = awc
     motors = motors or {}
-    if target is not None:
-        check_target(name, target, motors)
+    check_target(name, target, motors)
     scenario = make_scenario(name, target, bound_rad_s(motors))
     try:
         sim = SlaveSim(config=cfg, motors=motors, irq=irq, seed=seed, cpu=cpu, cpu_factor=cpu_factor)

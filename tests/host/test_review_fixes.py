@@ -1,4 +1,6 @@
 # The review's findings: each defect as the reviewer met it, refused in one line or fixed.
+import json
+
 import pytest
 
 from ddr.cli import main
@@ -18,3 +20,32 @@ def usage_error(capsys, argv, words):
 @pytest.mark.parametrize("baud", ["2147483648", "49", "0"])
 def test_baud_outside_the_serial_range_is_refused_by_the_parser(capsys, command, baud):
     usage_error(capsys, [command, "--port", "/dev/null", "--baud", baud], ("--baud", "50 to 4000000"))
+
+
+SLOW = {"order": 1, "K": 0.011, "tau_s": 0.1, "deadzone_duty": 82.0, "omega_max_rad_s": 10.0, "fit_percent": 99}
+
+
+def one_line_error(capsys, argv, words, code=2):
+    assert main(argv) == code
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("ddr: error:") and "\n" not in err, err
+    for w in words if isinstance(words, tuple) else (words,):
+        assert w in err, err
+    return err
+
+
+@pytest.fixture
+def slow_model(tmp_path):
+    path = tmp_path / "slow.json"
+    path.write_text(json.dumps({"l": SLOW, "r": SLOW}))
+    return str(path)
+
+
+def test_the_default_step_target_is_checked_against_a_slow_model(capsys, slow_model):
+    one_line_error(capsys, ["sim", "run", "velocity-step", "--model", slow_model],
+                   ("default target, 45 rad/s", "bound of 10 rad/s", "--target"))
+
+
+@pytest.mark.parametrize("target", ["0.001", "-0.5"])
+def test_a_step_target_below_1_rad_s_is_refused(capsys, target):
+    one_line_error(capsys, ["sim", "run", "velocity-step", "--target", target], "1 <= |target| <= 50 rad/s")

@@ -152,7 +152,7 @@ def test_demo_checks_its_folder_before_the_runs(tmp_path, capsys, monkeypatch):
 
 # nonsense accepted -----------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("target, words", [("1e9", "0 < |target| <= 50 rad/s"), ("0", "0 < |target| <= 50 rad/s")])
+@pytest.mark.parametrize("target, words", [("1e9", "1 <= |target| <= 50 rad/s"), ("0", "1 <= |target| <= 50 rad/s")])
 def test_a_step_target_must_be_nonzero_and_within_the_bound(capsys, target, words):
     one_line_error(capsys, ["sim", "run", "velocity-step", "--target", target], words)
 
