@@ -55,20 +55,21 @@ class PtyEndpoint:
             raise RuntimeError("the simulated slave crashed: " + self.error)
 
     def _flush_out(self):
-        tcp = self.tcp
+        """The slave's bytes to the pty and to the TCP client both (one UART: each drops what it cannot take)."""
         out = self.sim.host_read()
-        if out and tcp is not None and tcp.take(out):
+        if not out:
             return
-        if out:
-            try:
-                n = os.write(self._master, out)
-            except BlockingIOError:
-                n = 0
-            except OSError as exc:
-                if exc.errno != errno.EIO:  # EIO: nobody has the pty open; the bytes go nowhere, as on a wire
-                    raise
-                n = 0
-            self.dropped += len(out) - n
+        if self.tcp is not None:
+            self.tcp.take(out)
+        try:
+            n = os.write(self._master, out)
+        except BlockingIOError:
+            n = 0
+        except OSError as exc:
+            if exc.errno != errno.EIO:  # EIO: nobody has the pty open; the bytes go nowhere, as on a wire
+                raise
+            n = 0
+        self.dropped += len(out) - n
 
     def _run_for(self, seconds):
         end = self.sim.t_us + seconds * 1e6
@@ -179,7 +180,8 @@ class RobotServer:
 
 class TcpSlaveEndpoint:
     """The simulated slave's UART on a localhost TCP port as well (socket://127.0.0.1:PORT), for tools that take
-    a pyserial URL: one client at a time; what it cannot take is dropped. Driven by a PtyEndpoint's thread: call
+    a pyserial URL: one client at a time; what it cannot take is dropped. It shares the one UART with the pty:
+    both get every byte the slave sends, and what both send reaches the slave interleaved. Driven by a PtyEndpoint's thread: call
     pump() after each step (it moves bytes both ways, never blocking)."""
 
     def __init__(self, sim, port=0):
@@ -194,7 +196,7 @@ class TcpSlaveEndpoint:
         self._buf = bytearray(4096)
 
     def take(self, out):
-        """Bytes the slave sent: to the TCP client if one is connected (False: nobody, the pty may have them)."""
+        """Bytes the slave sent: to the TCP client if one is connected (False: nobody is)."""
         c = self.conn
         if c is None:
             return False

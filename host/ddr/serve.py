@@ -79,7 +79,7 @@ def serve_slave(args):
     except OSError as exc:
         raise DdrError("--tcp %s: %s" % (args.tcp, exc.strerror or exc)) from None
     pty = ep.start()
-    tcp = " and %s" % ep.tcp.url if ep.tcp is not None else ""
+    tcp = " and %s (one UART: both hear the slave)" % ep.tcp.url if ep.tcp is not None else ""
     print("simulated slave on %s%s (115200 baud, real time x%g); Ctrl-C stops it" % (pty, tcp, args.speed),
           flush=True)
     try:
