@@ -408,7 +408,7 @@ def cmd_sysid(args):
     if args.json:
         out = {"model": doc, "sides": {}}
         for side, res in result["sides"].items():
-            out["sides"][side] = {"fit_percent": res["fits"], "cross_validation": res["cross_validation"],
+            out["sides"][side] = {"fit_percent": res["fits"], "fitted_on": res["datasets"], "cross_validation": res["cross_validation"],
                                   "ma_noise_rad_s": res["ma_noise_rad_s"], "coupling_fraction": res["coupling_fraction"],
                                   "steps_found": len(res["steps"])}
         print(to_json(out))
@@ -418,10 +418,11 @@ def cmd_sysid(args):
         extra = " zeta %.3g wn %.3g" % (m["zeta"], m["wn"]) if m["order"] == 2 else ""
         print("side %s: order %d, K %.5g rad/s per duty, tau %.4g s%s, dead-zone %.1f duty, bound %.2f rad/s" % (
             side, m["order"], m["K"], m["tau_s"], extra, m["deadzone_duty"], m["omega_max_rad_s"]))
-        for name, fit in zip(result["datasets"], res["fits"]):
+        for name, fit in zip(res["datasets"], res["fits"]):  # (only the logs that drive this side)
             print("  fit %.1f %% on %s" % (fit, name))
         if res["cross_validation"]:
-            print("  cross-validation (row: model from, column: tested on): %s" % res["cross_validation"])
+            print("  cross-validation (row: model from, column: tested on; %s): %s" % (
+                ", ".join(res["datasets"]), res["cross_validation"]))
         if res["ma_noise_rad_s"]:
             print("  speed noise by moving-average window: " + ", ".join(
                 "n=%d %.3f rad/s" % kv for kv in sorted(res["ma_noise_rad_s"].items())))

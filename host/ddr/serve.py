@@ -17,6 +17,7 @@ def _check(args):
     if args.speed > 100:
         raise DdrError("--speed %g: at most 100 (the simulator runs the robot about 20x real time)" % args.speed)
     _check_store(args.store)
+    _check_settings(args.store)
     if getattr(args, "oled", None):
         if not args.robot:
             raise DdrError("--oled is the robot's display (ddr sim serve --robot --oled PAGE.png)")
@@ -34,6 +35,22 @@ def _check_store(path):
         raise DdrError("%s: no folder %s (nothing could be written there)" % (path, folder))
     if not os.access(folder, os.W_OK):
         raise DdrError("%s: folder %s is not writable" % (path, folder))
+
+
+def _check_settings(path):
+    """--store: a new file, or the slave's own settings file (slave/store.py's versioned, checksummed JSON); never
+    a folder (nothing would be saved) nor another file (it would be overwritten)."""
+    if path is None:
+        return
+    if os.path.isdir(path):
+        raise DdrError("--store %s: a folder; give the settings file's name (e.g. %s)"
+                       % (path, os.path.join(path, "slave.json")))
+    if os.path.exists(path):
+        from slave.store import Store
+
+        if not Store(os, path).load()[1]:
+            raise DdrError("--store %s: not a slave settings file (it would be overwritten); give a new file's name "
+                           "or one ddr sim serve wrote" % path)
 
 
 def robot_key(path):

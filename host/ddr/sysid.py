@@ -335,6 +335,7 @@ def identify(paths, sides=("l", "r"), order="auto", window=2, cpr=390, progress=
         res["ma_noise_rad_s"] = ma_noise(driven, side, cpr)
         res["coupling_fraction"] = coupling(records, side)
         res["records"] = driven
+        res["datasets"] = [r.name for r in driven]  # what fits and cross_validation are on: the logs driving this side
         result["sides"][side] = res
         if progress:
             progress(2 * i + 2, 2 * len(sides), "side %s cross-validated" % side)

@@ -3,6 +3,7 @@
 # tap split by direction, Ctrl-C/SIGTERM in a scripted console, the firmware's own limits, fresh modes in refusals,
 # reconnect keeping the URL that worked. Stepped simulators only: nothing here waits on the wall clock.
 import io
+import os
 import socket
 
 from ddr import console, console_slave
@@ -32,3 +33,25 @@ def test_the_pty_still_hears_the_slave_while_a_tcp_client_is_connected(tmp_path)
     finally:
         client.close()
         ep.close()
+
+
+def test_sim_serve_store_refuses_a_folder_and_a_file_that_is_not_slave_settings(tmp_path, capsys):
+    from ddr.cli import main
+    from slave.store import Store
+
+    assert main(["sim", "serve", "--store", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["ddr: error: --store %s: a folder; give the settings file's name (e.g. %s/slave.json)"
+                   % (tmp_path, tmp_path)]
+    model = tmp_path / "model.json"
+    model.write_text('{"l": {"gain": 1.0}}')
+    assert main(["sim", "serve", "--store", str(model)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["ddr: error: --store %s: not a slave settings file (it would be overwritten); give a new file's "
+                   "name or one ddr sim serve wrote" % model]
+    assert model.read_text() == '{"l": {"gain": 1.0}}'
+    good = tmp_path / "slave.json"
+    Store(os, str(good)).save({}, {"l": [1, 2, 3], "r": [1, 2, 3]})
+    from ddr import serve
+    serve._check_settings(str(good))  # the slave's own file is taken
+    serve._check_settings(str(tmp_path / "new.json"))  # and a new one
