@@ -408,7 +408,8 @@ def cmd_sysid(args):
     if args.json:
         out = {"model": doc, "sides": {}}
         for side, res in result["sides"].items():
-            out["sides"][side] = {"fit_percent": res["fits"], "fitted_on": res["datasets"], "cross_validation": res["cross_validation"],
+            out["sides"][side] = {"fit_percent": res["fits"], "fitted_on": res["datasets"],
+                                  "cross_validation": res["cross_validation"],
                                   "ma_noise_rad_s": res["ma_noise_rad_s"], "coupling_fraction": res["coupling_fraction"],
                                   "steps_found": len(res["steps"])}
         print(to_json(out))

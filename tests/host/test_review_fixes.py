@@ -49,3 +49,19 @@ def test_the_default_step_target_is_checked_against_a_slow_model(capsys, slow_mo
 @pytest.mark.parametrize("target", ["0.001", "-0.5"])
 def test_a_step_target_below_1_rad_s_is_refused(capsys, target):
     one_line_error(capsys, ["sim", "run", "velocity-step", "--target", target], "1 <= |target| <= 50 rad/s")
+
+
+def test_sysid_labels_each_fit_with_the_log_it_was_made_on(tmp_path, capsys):
+    step_l, stair = str(tmp_path / "step_l.csv"), str(tmp_path / "stair.csv")
+    assert main(["sim", "bench-motor", "step", "--side", "l", "--csv", step_l]) == 0
+    assert main(["sim", "bench-motor", "staircase", "--csv", stair]) == 0
+    capsys.readouterr()
+    assert main(["sysid", step_l, stair]) == 0
+    out = capsys.readouterr().out
+    side_r = out[out.index("side r"):]
+    assert "on " + step_l not in side_r and "on " + stair in side_r, out
+    assert "on " + step_l in out[:out.index("side r")], out
+    assert main(["sysid", step_l, stair, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["sides"]["r"]["fitted_on"] == [stair] and len(doc["sides"]["r"]["fit_percent"]) == 1
+    assert doc["sides"]["l"]["fitted_on"] == [step_l, stair]
