@@ -124,6 +124,9 @@ class PtyEndpoint:
             self._thread.join(timeout=5.0)
         if self.tcp is not None:
             self.tcp.close()
+        close = getattr(self.sim, "close", None)  # (its temporary settings folder)
+        if close is not None:
+            close()
         for fd in (self._master, self._slave, self._wake_r, self._wake_w):
             try:
                 os.close(fd)

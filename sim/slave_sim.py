@@ -101,6 +101,7 @@ class SlaveSim:
         self.node = None
         self.uart = None
         self.fs = None
+        self._tmpdir = None
         if link:
             import tempfile
 
@@ -108,8 +109,9 @@ class SlaveSim:
 
             self.down = UartLine(faults=uart_faults, seed=seed + 1, fifo=16)  # the board's RX: bursts of 16
             self.up = UartLine(seed=seed + 2)
-            if store_path is None:
-                store_path = os.path.join(tempfile.mkdtemp(prefix="ddr-slave-"), "slave.json")
+            if store_path is None:  # a fresh folder, removed at close() or when this object goes (or the process)
+                self._tmpdir = tempfile.TemporaryDirectory(prefix="ddr-slave-")
+                store_path = os.path.join(self._tmpdir.name, "slave.json")
             self.store_path = store_path
             self._boot_node()
         else:
@@ -454,6 +456,12 @@ class SlaveSim:
         self._boot_node()
         self._restart_chunk(end)
         self.resets += 1
+
+    def close(self):
+        """The temporary settings folder this slave made (none when given a store_path) is removed."""
+        if self._tmpdir is not None:
+            self._tmpdir.cleanup()
+            self._tmpdir = None
 
     # the host end ------------------------------------------------------------------------------------------------
 

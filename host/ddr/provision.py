@@ -135,6 +135,26 @@ def _stage_key(path, data):
     return staged
 
 
+def _missing_folders(folder):
+    """The folders makedirs(folder) would create, deepest first (removed again if the key is not kept)."""
+    missing = []
+    while folder and not os.path.isdir(folder):
+        missing.append(folder)
+        parent = os.path.dirname(folder)
+        if parent == folder:
+            break
+        folder = parent
+    return missing
+
+
+def _remove_folders(folders):
+    for f in folders:  # deepest first; only while empty (nothing of anyone else's is touched)
+        try:
+            os.rmdir(f)
+        except OSError:
+            break
+
+
 def provision(port, ssid, password, key_file=None, force=False, dry_run=False, say=print):
     """Wi-Fi settings and a fresh key onto the master at port; the key into key_file. Returns the key file's path."""
     path = check(ssid, key_file, force)
@@ -154,7 +174,12 @@ def provision(port, ssid, password, key_file=None, force=False, dry_run=False, s
     key = secrets.token_bytes(KEY_BYTES)
     files = {"wifi.json": json.dumps({"ssid": ssid, "password": password}, ensure_ascii=False).encode(),
              "host.key": (key.hex() + "\n").encode()}
-    staged = _stage_key(path, files["host.key"])
+    made = _missing_folders(os.path.dirname(path))  # (~/.config/ddr on a first provision)
+    try:
+        staged = _stage_key(path, files["host.key"])
+    except DdrError:
+        _remove_folders(made)
+        raise
     folder = tempfile.mkdtemp(prefix="ddr-provision-")  # 0700
     try:
         try:
@@ -183,8 +208,9 @@ def provision(port, ssid, password, key_file=None, force=False, dry_run=False, s
             os.close(dfd)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-        if staged is not None:
+        if staged is not None:  # the key was not kept: nor the folders made for it
             os.unlink(staged)
+            _remove_folders(made)
     stored = "the key is in %s (%s, owner-only, read by ddr.link.load_key)" % (path, "replaced" if replacing else "new")
     say("resetting the board")
     try:

@@ -55,21 +55,21 @@ def _check_settings(path):
 
 def robot_key(path):
     """The robot's link key: from the file given, else a fresh one written (owner-only) to a new temporary
-    file. Returns (key, path)."""
+    folder. Returns (key, path, folder): folder is the TemporaryDirectory to clean up on exit, or None."""
     from ddr.link import LinkError, load_key
 
     if path:
         try:
-            return load_key(path), path
+            return load_key(path), path, None
         except LinkError as exc:
             raise DdrError(str(exc)) from None
     key = secrets.token_bytes(32)
-    folder = tempfile.mkdtemp(prefix="ddr-sim-")
-    path = os.path.join(folder, "robot.key")
+    folder = tempfile.TemporaryDirectory(prefix="ddr-sim-")
+    path = os.path.join(folder.name, "robot.key")
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     with os.fdopen(fd, "w") as f:
         f.write(key.hex() + "\n")
-    return key, path
+    return key, path, folder
 
 
 def _wait(alive, error, what):
@@ -111,11 +111,13 @@ def serve_robot(args):
     from sim.robot_sim import RobotSim
 
     _check(args)
-    key, key_path = robot_key(args.key_file)
+    key, key_path, key_folder = robot_key(args.key_file)
     port = ROBOT_PORT if args.tcp is None else args.tcp
     try:
         listener = TcpListener(port)
     except OSError as exc:
+        if key_folder is not None:
+            key_folder.cleanup()
         raise DdrError("--tcp %d: %s (--tcp 0 picks any free port)" % (port, exc.strerror or exc)) from None
     robot = RobotSim(seed=args.seed, store_path=args.store, listener=listener, key=key, oled=bool(args.oled))
     tap = UartTap(robot.slave.up, robot.slave.down) if args.pty else None
@@ -132,12 +134,16 @@ def serve_robot(args):
     extra = "  slave UART tap %s (read-only)" % tap.path if tap is not None else ""
     if png is not None:
         extra += "  OLED %s" % args.oled
-    print("simulated robot: master socket://127.0.0.1:%d  key %s%s  (real time x%g); Ctrl-C stops it"
-          % (listener.port, key_path, extra, args.speed), flush=True)
+    temporary = " (temporary: removed when this stops)" if key_folder is not None else ""
+    print("simulated robot: master socket://127.0.0.1:%d  key %s%s%s  (real time x%g); Ctrl-C stops it"
+          % (listener.port, key_path, temporary, extra, args.speed), flush=True)
     try:
         return _wait(server.alive, lambda: server.error, "robot")
     finally:
         server.close()
         listener.close()
+        robot.slave.close()
+        if key_folder is not None:
+            key_folder.cleanup()
         if tap is not None:
             tap.close()

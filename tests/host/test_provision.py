@@ -181,7 +181,7 @@ def test_a_failed_board_write_leaves_no_key_on_the_host(tmp_path, board, fail):
     with pytest.raises(DdrError) as e:
         provision.provision("/dev/ttyUSB0", "workshop", PASSWORD, say=lambda s: None)
     assert "could not enter raw repl" in str(e.value) and "\n" not in str(e.value)
-    assert os.listdir(board.default_key.parent) == []  # neither the key file nor its staged copy
+    assert not (tmp_path / "home").exists()  # neither the key file nor its staged copy, nor ~/.config/ddr made for it
     # with --force, the key being replaced stays as it was
     old = tmp_path / "robot_a.key"
     old.write_text("ab" * 32 + "\n")

@@ -55,3 +55,46 @@ def test_sim_serve_store_refuses_a_folder_and_a_file_that_is_not_slave_settings(
     from ddr import serve
     serve._check_settings(str(good))  # the slave's own file is taken
     serve._check_settings(str(tmp_path / "new.json"))  # and a new one
+
+
+def test_a_simulated_slave_removes_its_temporary_settings_folder():
+    sim = SlaveSim(link=True)
+    folder = os.path.dirname(sim.store_path)
+    assert os.path.basename(folder).startswith("ddr-slave-") and os.path.isdir(folder)
+    sim.close()
+    assert not os.path.exists(folder)
+    ep = PtyEndpoint(SlaveSim(link=True))
+    folder = os.path.dirname(ep.sim.store_path)
+    ep.start()
+    ep.close()
+    assert not os.path.exists(folder)  # the endpoint closes its slave
+    given = SlaveSim(link=True, store_path="/nonexistent/slave.json")
+    given.close()  # a store_path given is the caller's: nothing to remove
+
+
+def test_the_served_robots_temporary_key_is_said_and_removed():
+    from ddr import serve
+
+    key, path, folder = serve.robot_key(None)
+    assert len(key) == 32 and os.path.isfile(path) and os.stat(path).st_mode & 0o777 == 0o600
+    folder.cleanup()
+    assert not os.path.exists(os.path.dirname(path))
+
+
+def test_sim_serve_robot_says_the_key_is_temporary_and_removes_it_on_sigterm(tmp_path):
+    import re
+    import subprocess
+    import sys
+
+    ddr = os.path.join(os.path.dirname(sys.executable), "ddr")
+    p = subprocess.Popen([ddr, "sim", "serve", "--robot", "--tcp", "0", "--store", str(tmp_path / "slave.json")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stdout.readline()
+        m = re.search(r"key (\S+) \(temporary: removed when this stops\)", line)
+        assert m, line
+        assert os.path.isfile(m.group(1))
+    finally:
+        p.terminate()
+        p.wait(timeout=10)
+    assert not os.path.exists(os.path.dirname(m.group(1)))
