@@ -208,8 +208,11 @@ def _check_outputs(args, files=(("--csv", "csv"),), plots=(("--plot", "plot"),))
     args) pairs; a plot's format comes from its suffix."""
     from ddr import outputs
 
+    inputs = [(flag, getattr(args, attr, None)) for flag, attr in (("--model", "model"), ("--gains", "gains"),
+                                                                   ("--file", "file"))]
+    inputs += [(None, path) for path in getattr(args, "files", None) or ()]  # (sysid's logs)
     outputs.check([(flag, getattr(args, attr, None)) for flag, attr in files],
-                  [(flag, getattr(args, attr, None)) for flag, attr in plots])
+                  [(flag, getattr(args, attr, None)) for flag, attr in plots], inputs=inputs)
 
 
 def _write_outputs(pairs):

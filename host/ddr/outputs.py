@@ -12,9 +12,30 @@ def _image_types():
     return plot.image_types()
 
 
-def check(files=(), plots=(), folders=()):
+def _same(a, b):
+    """a and b name one file: the same path once links are resolved, or (both existing) the same inode."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # (one of them does not exist yet)
+        return False
+
+
+def check(files=(), plots=(), folders=(), inputs=()):
     """files, plots: (flag, path) pairs, path None or "-" when not asked for; folders: (flag, path) of a folder that
-    will be made if missing. Raises DdrError naming the first output that cannot be written."""
+    will be made if missing; inputs: (flag, path) of files the command reads, which no output may overwrite.
+    Raises DdrError naming the first output that cannot be written."""
+    asked = [(flag, path) for flag, path in list(files) + list(plots) if path and path != "-"]
+    for i, (flag, path) in enumerate(asked):
+        for other_flag, other in asked[:i]:
+            if _same(path, other):
+                raise DdrError("%s %s and %s %s are the same file: give each output its own name" % (
+                    other_flag, other, flag, path))
+        for in_flag, source in inputs:
+            if source and source != "-" and _same(path, source):
+                raise DdrError("%s %s is %s, which this command reads: give the output another name" % (
+                    flag, path, "the input " + source if in_flag is None else "%s %s" % (in_flag, source)))
     for flag, path in list(files) + list(plots):
         if not path or path == "-":
             continue

@@ -65,3 +65,33 @@ def test_sysid_labels_each_fit_with_the_log_it_was_made_on(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["sides"]["r"]["fitted_on"] == [stair] and len(doc["sides"]["r"]["fit_percent"]) == 1
     assert doc["sides"]["l"]["fitted_on"] == [step_l, stair]
+
+
+def test_an_output_on_an_input_or_another_output_is_refused_before_any_work(tmp_path, capsys, slow_model,
+                                                                              monkeypatch):
+    from ddr import simrun, sysid
+
+    monkeypatch.setattr(simrun, "run", lambda *a, **k: pytest.fail("ran"))
+    monkeypatch.setattr(sysid, "identify", lambda *a, **k: pytest.fail("ran"))
+    log = tmp_path / "st.csv"
+    log.write_text("t_s\n")
+    model_text = open(slow_model).read()
+    one_line_error(capsys, ["sysid", str(log), "--out", str(log)], ("--out", "this command reads"))
+    one_line_error(capsys, ["sim", "run", "velocity-step", "--model", slow_model, "--target", "5", "--csv",
+                            slow_model], ("--csv", "--model", "this command reads"))
+    x = str(tmp_path / "x.png")
+    one_line_error(capsys, ["sim", "run", "velocity-step", "--csv", x, "--plot", x], "the same file")
+    one_line_error(capsys, ["sysid", str(log), "--out", x, "--plot", str(tmp_path / "." / "x.png")], "the same file")
+    assert log.read_text() == "t_s\n" and open(slow_model).read() == model_text
+
+
+def test_outputs_that_are_one_file_through_a_link_are_refused(tmp_path):
+    from ddr import outputs
+    from ddr.errors import DdrError
+
+    real = tmp_path / "a.csv"
+    real.write_text("")
+    (tmp_path / "b.csv").symlink_to(real)
+    with pytest.raises(DdrError, match="same file"):
+        outputs.check([("--csv", str(real)), ("--out", str(tmp_path / "b.csv"))])
+    outputs.check([("--csv", str(real)), ("--out", str(tmp_path / "c.csv"))], inputs=[("--model", None)])
