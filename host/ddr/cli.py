@@ -211,6 +211,10 @@ def _check_outputs(args, files=(("--csv", "csv"),), plots=(("--plot", "plot"),))
     inputs = [(flag, getattr(args, attr, None)) for flag, attr in (("--model", "model"), ("--gains", "gains"),
                                                                    ("--file", "file"))]
     inputs += [(None, path) for path in getattr(args, "files", None) or ()]  # (sysid's logs)
+    for flag, attr in list(files) + list(plots):
+        if getattr(args, attr, None) == "-":  # (log, bench-motor and gains pull print nothing else there)
+            raise DdrError("%s -: this command prints its table or JSON on stdout, so %s takes a file name" % (
+                flag, flag))
     outputs.check([(flag, getattr(args, attr, None)) for flag, attr in files],
                   [(flag, getattr(args, attr, None)) for flag, attr in plots], inputs=inputs)
 

@@ -95,3 +95,13 @@ def test_outputs_that_are_one_file_through_a_link_are_refused(tmp_path):
     with pytest.raises(DdrError, match="same file"):
         outputs.check([("--csv", str(real)), ("--out", str(tmp_path / "b.csv"))])
     outputs.check([("--csv", str(real)), ("--out", str(tmp_path / "c.csv"))], inputs=[("--model", None)])
+
+
+@pytest.mark.parametrize("argv", [["sim", "run", "velocity-step", "--csv", "-"],
+                                  ["sim", "run", "velocity-step", "--plot", "-"],
+                                  ["tune", "m.json", "--out", "-"]])
+def test_a_dash_output_is_refused_where_stdout_carries_the_table(tmp_path, capsys, monkeypatch, argv):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "m.json").write_text(json.dumps({"l": SLOW, "r": SLOW}))
+    one_line_error(capsys, argv, ("-:", "stdout", "takes a file name"))
+    assert not (tmp_path / "-").exists()
