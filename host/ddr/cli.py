@@ -106,6 +106,11 @@ def _sim_config(args, gains_file=None):
     from a gains file, with --kp/--ki/--awc-gain given on the command line applied over them."""
     from slave import config
 
+    estimator = args.estimator or config.DEFAULTS["estimator"]
+    for flag, value, uses in (("--ma-window", args.ma_window, "ma"), ("--pll-bandwidth", args.pll_bandwidth, "pll")):
+        if value is not None and estimator != uses:
+            raise DdrError("%s is for the %s estimator, and this run's is %s%s: give --estimator %s or drop %s" % (
+                flag, uses, estimator, "" if args.estimator else " (the firmware's default)", uses, flag))
     cfg = {}
     for key in ("decode", "estimator", "ma_window", "pll_bandwidth", "loop_hz"):
         if getattr(args, key) is not None:

@@ -105,3 +105,12 @@ def test_a_dash_output_is_refused_where_stdout_carries_the_table(tmp_path, capsy
     (tmp_path / "m.json").write_text(json.dumps({"l": SLOW, "r": SLOW}))
     one_line_error(capsys, argv, ("-:", "stdout", "takes a file name"))
     assert not (tmp_path / "-").exists()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--estimator", "pll", "--ma-window", "5"], ("--ma-window is for the ma estimator", "this run's is pll")),
+    (["--pll-bandwidth", "60"], ("--pll-bandwidth is for the pll estimator", "ma (the firmware's default)")),
+])
+def test_an_estimator_flag_the_chosen_estimator_ignores_is_refused(capsys, argv, words):
+    one_line_error(capsys, ["sim", "run", "velocity-step"] + argv, words)
+    one_line_error(capsys, ["sim", "run", "zigzag"] + argv, words)
