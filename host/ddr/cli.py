@@ -169,7 +169,7 @@ def _robot_setup(args):
             raise DdrError("--file is for the path and points scenarios")
         from ddr.waypoints import load_waypoints
 
-        waypoints, speeds = load_waypoints(args.file)
+        waypoints, speeds = load_waypoints(args.file, args.w_max)
         from master import paths
 
         if len(waypoints) > paths.MAX_POINTS:

@@ -28,8 +28,20 @@ def _number(text, column, where):
     return v
 
 
-def load_waypoints(path):
-    """(xy as an N x 2 float array in m, speeds in m/s as an N array or None when the file has no v_m_s column)."""
+def top_speed(w_max_rad_s=None):
+    """(the robot's top speed in m/s, the smaller wheel radius in m, w_max in rad/s): the master's configured robot,
+    with w_max_rad_s (rad/s) in place of its wheel-speed bound when given."""
+    from master import config
+
+    radius = min(config.DEFAULTS["wheel_radius_l_m"], config.DEFAULTS["wheel_radius_r_m"])
+    w_max = config.DEFAULTS["w_max_rad_s"] if w_max_rad_s is None else w_max_rad_s
+    return radius * w_max, radius, w_max
+
+
+def load_waypoints(path, w_max_rad_s=None):
+    """(xy as an N x 2 float array in m, speeds in m/s as an N array or None when the file has no v_m_s column).
+    A speed above the robot's top speed (top_speed(w_max_rad_s)) is refused."""
+    v_top, radius, w_max = top_speed(w_max_rad_s)
     try:
         with open(path, encoding="utf-8-sig") as f:
             lines = f.read().splitlines()
@@ -55,6 +67,9 @@ def load_waypoints(path):
         row = [_number(v, c, where) for c, v in zip(header, fields)]
         if "v_m_s" in header and row[header.index("v_m_s")] <= 0:
             raise DdrError("%s: v_m_s must be > 0, got %s" % (where, fields[header.index("v_m_s")]))
+        if "v_m_s" in header and row[header.index("v_m_s")] > v_top + 1e-9:
+            raise DdrError("%s: v_m_s %s is above the robot's top speed, %.3g m/s (wheel radius %g m x w_max %g rad/s)"
+                           % (where, fields[header.index("v_m_s")], v_top, radius, w_max))
         xy = [row[header.index("x_m")], row[header.index("y_m")]]
         if rows and xy == rows[-1][:2]:
             raise DdrError("%s: the same point as the waypoint before it (%g, %g); remove one" % (where, *xy))

@@ -114,3 +114,13 @@ def test_a_dash_output_is_refused_where_stdout_carries_the_table(tmp_path, capsy
 def test_an_estimator_flag_the_chosen_estimator_ignores_is_refused(capsys, argv, words):
     one_line_error(capsys, ["sim", "run", "velocity-step"] + argv, words)
     one_line_error(capsys, ["sim", "run", "zigzag"] + argv, words)
+
+
+def test_a_waypoint_speed_above_the_robots_top_speed_is_refused_naming_the_row(tmp_path, capsys):
+    path = tmp_path / "wp.csv"
+    path.write_text("x_m,y_m,v_m_s\n0,0,0.5\n1,0,100\n")
+    one_line_error(capsys, ["sim", "run", "path", "--file", str(path)],
+                   ("line 3", "v_m_s 100", "top speed, 1.4 m/s", "0.035 m x w_max 40 rad/s"))
+    path.write_text("x_m,y_m,v_m_s\n0,0,0.5\n1,0,1.2\n")
+    one_line_error(capsys, ["sim", "run", "path", "--file", str(path), "--w-max", "20"],
+                   ("line 3", "top speed, 0.7 m/s"))
