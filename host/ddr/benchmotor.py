@@ -64,7 +64,8 @@ def command_times(profile, refresh_s):
 
 
 def stop(link):
-    """SET_DUTY 0 then DISARMED; a line saying what could not be done, or None."""
+    """SET_DUTY 0 then DISARMED; None once the slave acknowledged it (or is ESTOPPED/FAILSAFE: motors off),
+    else a line saying the stop was not acknowledged."""
     try:
         link.send(M.SET_DUTY, (0, 0, TTL_MS))
     except LinkError:
@@ -75,8 +76,8 @@ def stop(link):
         mode = board.board_mode(link, 0.0)
         if mode in (M.ESTOPPED, M.FAILSAFE):
             return None  # the motors are off in both
-        return ("could not disarm the slave (%s): its motors stop on their own within %d ms of the last "
-                "SET_DUTY" % (exc, TTL_MS))
+        return ("the stop was not acknowledged (%s): the slave's watchdog stops the motors within %d ms of the "
+                "last SET_DUTY" % (exc, TTL_MS))
     return None
 
 
@@ -133,8 +134,7 @@ def run(link, port, profile, side, out, pace=None, ttl_ms=TTL_MS, refresh_s=REFR
         if writer is not None:
             pace.settle()
             _drain_until_disarmed(link, source, rec)
-    stopped = ", the motors were stopped" + (" (%s)" % note if note else "") if moved else \
-        ", nothing was sent to the motors"
+    stopped = (", " + note if note else ", the motors were stopped") if moved else ", nothing was sent to the motors"
     how = "interrupted (Ctrl-C)" if interrupted else "failed: %s" % failure if failure else "done"
     if writer is not None:
         logger.finish(writer, stream, "%s%s: %s" % (how, stopped, logger.summary(rec)))
@@ -147,7 +147,7 @@ def run(link, port, profile, side, out, pace=None, ttl_ms=TTL_MS, refresh_s=REFR
         print("ddr: interrupted%s; %s" % (stopped, kept), file=sys.stderr)
         return 130
     if note:
-        raise DdrError("%s; %s" % (note, kept))
+        raise DdrError("%s; %s" % (note[0].upper() + note[1:], kept))
     print("wrote %s: %s experiment, %s, side %s" % (name, profile.name, logger.summary(rec), side), file=report)
     return 0
 

@@ -14,6 +14,7 @@ import queue
 import sys
 import time
 
+from common import host_messages as H
 from common import messages as M
 from ddr import gains as board
 from ddr import wire_text
@@ -82,9 +83,36 @@ def open_output(path):
         raise OutputError("cannot write %s: %s" % (path, exc.strerror)) from None
 
 
+MASTER_LINK = ("%s is the master's host link; log and bench-motor talk to the slave: its USB port, or ddr sim "
+               "serve's pty")
+
+
+def refuse_master(link, port):
+    """DdrError (one line) if the master's host link said HELLO on this link: it relays GET_CONFIG but sends no
+    TELEMETRY and refuses unsigned moves."""
+    if any(m.msg_id == H.HELLO for m in list(getattr(link, "inbox", ()))):
+        raise DdrError(MASTER_LINK % port)
+
+
 def settings_comments(link, port):
     """The header's comment lines: what was logged, from where, and the settings read from the board (the slave
-    answers GET_GAINS and GET_CONFIG only while DISARMED: otherwise the header says so)."""
+    answers GET_GAINS and GET_CONFIG only while DISARMED: otherwise the header says so). DdrError first if port
+    is the master's host link."""
+    if port.startswith("socket://"):  # the master says HELLO again when asked (pyserial's open() may drop its first)
+        try:
+            link.send(H.HELLO, (0, 0, 0, 0, 0), sign=False)  # (the slave counts it as an unknown frame, no more)
+        except DdrError:
+            pass  # the reads below say what is wrong with the link
+    try:
+        lines = _settings_comments(link, port)
+    except DdrError:
+        refuse_master(link, port)
+        raise
+    refuse_master(link, port)
+    return lines
+
+
+def _settings_comments(link, port):
     lines = ["ddr telemetry log of the slave on %s" % port,
              "host_start_utc: %s" % datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
              "firmware: protocol version 1 (the slave reports no build version)"]

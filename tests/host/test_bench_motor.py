@@ -177,7 +177,8 @@ def test_a_lost_link_leaves_the_motors_stopped_by_the_slave(robot, tmp_path):
         benchmotor.run(link, path, experiments.step(duties=(700,), hold_s=0.5), "both", str(out),
                        pace=StepPace(ep, at=(0.6, lambda: unplug(ep))), silence_s=60.0)
     msg = str(err.value)
-    assert "the link to the slave failed" in msg and "its motors stop on their own within 300 ms" in msg
+    assert "the link to the slave failed" in msg and "the stop was not acknowledged" in msg \
+        and "the slave's watchdog stops the motors within 300 ms" in msg and "motors were stopped" not in msg
     assert "\n" not in msg
     assert out.read_text().splitlines()[-1].startswith("# end: failed: ")
     sim = ep.sim  # the endpoint is gone; the board runs on alone

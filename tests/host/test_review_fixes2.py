@@ -98,3 +98,35 @@ def test_sim_serve_robot_says_the_key_is_temporary_and_removes_it_on_sigterm(tmp
         p.terminate()
         p.wait(timeout=10)
     assert not os.path.exists(os.path.dirname(m.group(1)))
+
+
+def test_log_and_bench_motor_refuse_the_masters_host_link_and_leave_no_file(tmp_path, monkeypatch):
+    import sys
+
+    import pytest
+
+    sys.path.insert(0, os.path.dirname(__file__))
+    from test_console_master import SteppedRobot
+
+    from ddr import benchmotor, experiments, logger
+    from ddr.errors import DdrError
+    from ddr.link import SerialLink
+
+    robot = SteppedRobot()
+    try:
+        for attempt in ("log", "bench"):
+            link = SerialLink(robot.url, ack_timeout_s=5.0, retries=1)
+            out = tmp_path / ("%s.csv" % attempt)
+            try:
+                with pytest.raises(DdrError) as err:
+                    if attempt == "log":
+                        logger.run(robot.url, str(out), frames=5, link=link)
+                    else:
+                        benchmotor.run(link, robot.url, experiments.step(), "both", str(out))
+            finally:
+                link.close()
+            assert str(err.value) == ("%s is the master's host link; log and bench-motor talk to the slave: its USB "
+                                      "port, or ddr sim serve's pty" % robot.url)
+            assert not out.exists()
+    finally:
+        robot.close()
