@@ -365,10 +365,13 @@ def cmd_sim_encoders(args):
     if args.json:
         print(to_json({"rows": rows, "rated_rad_s": args.rated, "default_mode": best}))
     else:
-        print_table(rows, ["mode", "speed_rad_s", "starved", "count_error", "ideal_counts", "irq_dropped",
+        print_table(rows, ["mode", "speed_rad_s", "starved", "covered_s", "count_error", "ideal_counts", "irq_dropped",
                            "missed_transitions", "queue_max", "callbacks_cpu_percent"])
         print("count_error: |ideal - decoded| counts; an edge counted the wrong way is off by 2, so it can exceed "
               "ideal_counts")
+        if any(r["starved"] for r in rows):
+            print("starved: the callbacks took the whole CPU and the main loop stalled; the simulation stops there, "
+                  "so that row's counts cover covered_s of simulated time, not the %g s asked for" % args.duration)
         print("finest mode with no loss up to 1.1 x %g rad/s and the CPU budget held at it (pessimistic costs): %s"
               % (args.rated, "x%d" % best if best else "none"))
     return 0
@@ -547,6 +550,12 @@ def cmd_sim_budget(args):
     from sim import budget
     from sim.slave_sim import Starved
 
+    for speed in args.speed:  # every value before the first run
+        if speed > 100.0:
+            raise DdrError("--speed %g: the budget speed must be above 0 and at most 100 rad/s (what SET_SPEED "
+                           "accepts)" % speed)
+    if args.duration > 600.0:
+        raise DdrError("--duration %g: the budget measures 1 to 600 s" % args.duration)
     rows = []
     for speed in args.speed:
         try:
@@ -792,7 +801,9 @@ def build_parser():
                          "dropped IRQs and callback CPU, and the finest mode that loses nothing up to 1.1 x the "
                          "rated speed (docs/encoders.md). About 20 s at the default duration.",
                          epilog="examples:\n  ddr sim encoders\n  ddr sim encoders --gc-interval-ms 1000 --json")
-    enc.add_argument("--duration", type=POSITIVE, default=2.0, help="seconds per speed (default 2)")
+    enc.add_argument("--duration", type=_number(float, 0.2), default=2.0, help="seconds per speed, 0.2 to 60 "
+                     "(default 2; shorter, the wheels are still accelerating from rest and the figures are of a "
+                     "handful of edges)")
     enc.add_argument("--rated", type=POSITIVE, default=None,
                      help="rated top wheel speed, rad/s (default: the firmware's, docs/cpu.md)")
     enc.add_argument("--gc-interval-ms", type=NONNEG, default=0.0, metavar="MS",
@@ -834,7 +845,9 @@ def build_parser():
     bud.add_argument("--cpu", choices=("central", "pessimistic"), default="pessimistic",
                      help="end of the CPU calibration (default pessimistic)")
     bud.add_argument("--cpu-factor", type=POSITIVE, default=1.0, help="scale every CPU cost (default 1)")
-    bud.add_argument("--duration", type=POSITIVE, default=3.0, help="seconds measured after 1 s to settle (0.1 to 600)")
+    bud.add_argument("--duration", type=_number(float, 1.0), default=3.0, help="seconds measured after 1 s to "
+                     "settle, 1 to 600 (default 3; heartbeats come at 5 Hz and the link statistics at 1 Hz, so a "
+                     "shorter window measures their rates from one or two samples)")
     bud.add_argument("--seed", type=SEED, default=0, help="simulation seed: the same seed gives the same run")
     bud.add_argument("--json", action="store_true", help="print a JSON list, one object a speed")
     bud.set_defaults(func=cmd_sim_budget)

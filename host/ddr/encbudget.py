@@ -19,15 +19,21 @@ def measure(mode, speed, duration_s=2.0, seed=0, irq=None, hint=True, cpu="pessi
     m = FAST_MOTOR
     sim.hold_duties(speed / m["K"] + m["deadzone_duty"], 0.97 * speed / m["K"] + m["deadzone_duty"])
     starved = False
+    covered_s = duration_s
     try:
         sim.run(duration_s, lambda t: (0.0, 0.0))
     except Starved:  # the callbacks took the whole CPU: the board would be livelocked, counting what it can
         starved = True
+        # the simulator stops at the stall, having fed the edges of the next 0.5 to 1 s (STARVED_US) whatever the
+        # duration: the counts cover up to the last edge fed, which the row says
+        offered = sim._edges[:sim._edge_i]
+        covered_s = round((offered[-1][0] if offered else sim._chunk[0]) * 1e-6, 3)
     lost = sim.counts_lost()
     return {
         "mode": mode,
         "speed_rad_s": speed,
         "starved": starved,
+        "covered_s": covered_s,  # simulated seconds the counts are over: the duration, or less or more when starved
         "count_error": int(sum(lost)),
         "counts_lost": int(sum(lost)),  # the old name of count_error (it was never edges lost: see above)
         "ideal_counts": int(sum(abs(c) for c in sim.ideal_counts)),

@@ -124,3 +124,30 @@ def test_a_waypoint_speed_above_the_robots_top_speed_is_refused_naming_the_row(t
     path.write_text("x_m,y_m,v_m_s\n0,0,0.5\n1,0,1.2\n")
     one_line_error(capsys, ["sim", "run", "path", "--file", str(path), "--w-max", "20"],
                    ("line 3", "top speed, 0.7 m/s"))
+
+
+def test_budget_checks_every_speed_before_the_first_run(capsys, monkeypatch):
+    from sim import budget
+
+    monkeypatch.setattr(budget, "run", lambda *a, **k: pytest.fail("ran"))
+    one_line_error(capsys, ["sim", "budget", "--speed", "40", "200"], ("--speed 200", "at most 100 rad/s"))
+
+
+@pytest.mark.parametrize("argv, words", [(["sim", "encoders", "--duration", "0.0001"], "must be >= 0.2"),
+                                         (["sim", "budget", "--duration", "0.1"], "must be >= 1.0")])
+def test_too_short_durations_are_refused_by_the_parser(capsys, argv, words):
+    usage_error(capsys, argv, ("--duration", words))
+
+
+def test_a_starved_encoder_row_says_what_time_its_counts_cover(capsys, monkeypatch):
+    from ddr import encbudget
+
+    short, long_ = encbudget.measure(4, 60, 0.2), encbudget.measure(4, 60, 2.0)
+    assert short["starved"] and long_["starved"]
+    assert short["ideal_counts"] == long_["ideal_counts"] and short["covered_s"] == long_["covered_s"] == 0.519
+    assert encbudget.measure(4, 10, 0.2)["covered_s"] == 0.2
+    monkeypatch.setattr(encbudget, "table", lambda **k: [short, encbudget.measure(4, 10, 0.2)])
+    monkeypatch.setattr(encbudget, "default_mode", lambda rows, rated: None)
+    assert main(["sim", "encoders", "--duration", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "covered_s" in out.splitlines()[0] and "not the 2 s asked for" in out

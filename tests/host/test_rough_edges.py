@@ -194,7 +194,7 @@ def test_encoder_count_error_is_named_and_explained(capsys):
 
     row = encbudget.measure(1, 40, duration_s=0.5, hint=False)
     assert row["count_error"] > row["ideal_counts"]  # edges counted the wrong way are off by 2 each
-    assert main(["sim", "encoders", "--duration", "0.05", "--rated", "10"]) == 0
+    assert main(["sim", "encoders", "--duration", "0.2", "--rated", "10"]) == 0  # (0.2 s: the shortest taken)
     out = capsys.readouterr().out
     assert "count_error" in out.splitlines()[0] and "wrong way is off by 2" in out
 
