@@ -14,7 +14,9 @@ def _number(kind, low=None, strict=False):
         try:
             v = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError("not a number: %r" % text) from None
+            v = _whole(text) if kind is int else None
+            if v is None:
+                raise argparse.ArgumentTypeError("not a number: %r" % text) from None
         if v != v or v in (float("inf"), float("-inf")):
             raise argparse.ArgumentTypeError("must be finite: %r" % text)
         if low is not None and (v <= low if strict else v < low):
@@ -22,6 +24,18 @@ def _number(kind, low=None, strict=False):
         return v
 
     return parse
+
+
+def _whole(text):
+    """An int flag's value written as a float (1e9, 300.0): its int when it is a whole number, else None (not a
+    number); a fraction or an infinity is refused as not whole."""
+    try:
+        f = float(text)
+    except ValueError:
+        return None
+    if not f.is_integer():
+        raise argparse.ArgumentTypeError("must be a whole number: %r" % text)
+    return int(f)
 
 
 POSITIVE = _number(float, 0.0, strict=True)
@@ -74,6 +88,10 @@ def _progress(done, total, what=None):
 
 
 def _fmt(v):
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
     if isinstance(v, float):
         return "inf" if v == float("inf") else "%.3g" % v
     return str(v)
@@ -836,7 +854,7 @@ def build_parser():
     bud = sim.add_parser("budget", help="the slave's CPU budget: both wheels at a speed, the link at its rates",
                          description="The whole slave (control loop, encoders, link at its rates) at each wheel "
                          "speed: CPU load, tick overruns and jitter, counts lost, and a verdict against BRIEF "
-                         "section 8's budget (0 overruns, jitter < 20 %% of the period, no count lost, >= 15 %% CPU "
+                         "section 8's budget (0 overruns, jitter < 20 % of the period, no count lost, >= 15 % CPU "
                          "left).",
                          epilog="examples:\n  ddr sim budget\n  ddr sim budget --speed 40 --cpu central --json")
     bud.add_argument("--speed", type=POSITIVE, nargs="+", default=[30.0, 40.0, 45.0, 50.0],

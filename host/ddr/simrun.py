@@ -22,7 +22,7 @@ def check_target(name, target, motors=None):
     """A step's target (None: the default, 45 rad/s): velocity-step only, at least 1 rad/s (a smaller step measures
     the noise, not the loop) and within the model's bound (beyond it the wheels never get there)."""
     if name not in scenarios.SCENARIOS:
-        raise DdrError("unknown scenario %r: choose one of %s" % (name, ", ".join(sorted(scenarios.SCENARIOS))))
+        raise DdrError("unknown scenario %r: choose one of %s" % (name, ", ".join(all_scenarios())))
     bound = bound_rad_s(motors)
     if name != "velocity-step":
         if target is None:
@@ -41,9 +41,16 @@ def check_target(name, target, motors=None):
                        % (target, STEP_TARGET_MIN_RAD_S, bound, STEP_TARGET_MIN_RAD_S, bound))
 
 
+def all_scenarios():
+    """Every scenario sim run takes: the robot's (ddr.robotrun), then the slave's velocity-loop ones."""
+    from ddr import robotrun
+
+    return list(robotrun.SCENARIOS) + sorted(scenarios.SCENARIOS)
+
+
 def make_scenario(name, target=None, omega_max=None):
     if name not in scenarios.SCENARIOS:
-        raise DdrError("unknown scenario %r: choose one of %s" % (name, ", ".join(sorted(scenarios.SCENARIOS))))
+        raise DdrError("unknown scenario %r: choose one of %s" % (name, ", ".join(all_scenarios())))
     if name == "velocity-step":
         return scenarios.velocity_step(STEP_TARGET_RAD_S if target is None else target)
     return scenarios.windup(omega_max if omega_max is not None else DEFAULT_MOTOR["omega_max_rad_s"])

@@ -151,3 +151,35 @@ def test_a_starved_encoder_row_says_what_time_its_counts_cover(capsys, monkeypat
     assert main(["sim", "encoders", "--duration", "2"]) == 0
     out = capsys.readouterr().out
     assert "covered_s" in out.splitlines()[0] and "not the 2 s asked for" in out
+
+
+def test_budget_help_shows_a_plain_percent(capsys):
+    with pytest.raises(SystemExit):
+        main(["sim", "budget", "--help"])
+    out = capsys.readouterr().out
+    assert "20 % of the period" in out and "%%" not in out
+
+
+def test_an_unknown_scenario_lists_every_scenario(capsys):
+    one_line_error(capsys, ["sim", "run", "bogus"], "point, points, circle, lemniscate, zigzag, path, velocity-step, "
+                   "windup")
+
+
+def test_integer_flags_take_a_whole_float_and_name_a_fraction():
+    from ddr import cli
+
+    args = cli.build_parser().parse_args(["monitor", "--count", "1e9", "--baud", "1.152e5"])
+    assert args.count == 1000000000 and isinstance(args.count, int) and args.baud == 115200
+
+
+@pytest.mark.parametrize("text, words", [("1.5", "must be a whole number"), ("1e400", "must be a whole number"),
+                                         ("x", "not a number")])
+def test_a_fractional_integer_flag_is_refused(capsys, text, words):
+    usage_error(capsys, ["monitor", "--count", text], ("--count", words))
+
+
+def test_tables_print_dash_yes_and_no(capsys):
+    from ddr import cli
+
+    cli.print_table([{"a": None, "b": True, "c": False, "d": 1.5}], ["a", "b", "c", "d"])
+    assert capsys.readouterr().out.splitlines()[1].split() == ["-", "yes", "no", "1.5"]
