@@ -235,8 +235,9 @@ class TcpSlaveEndpoint:
 
 
 class UartTap:
-    """A read-only pty that carries a copy of every frame both boards write on their UART (for `ddr monitor`):
-    each send() is one whole frame, so the two directions interleave frame by frame. Nothing typed into it reaches
+    """A read-only pty that carries a copy of every frame written on the UART lines given (for `ddr monitor`):
+    each send() is one whole frame, so two lines' frames interleave frame by frame (`ddr sim serve --robot --pty`
+    gives each direction a tap of its own: one sender's modes and sequence numbers per pty). Nothing typed into it reaches
     the boards (the master holds the slave's only receiving UART). Bytes the pty has no room for are dropped."""
 
     def __init__(self, *lines):

@@ -697,7 +697,7 @@ def cmd_monitor(args):
     from ddr import monitor, ports
 
     return monitor.run(args.port or ports.default_port(), count=args.count, duration=args.duration,
-                       baudrate=args.baud)
+                       baudrate=args.baud, sender=args.sender)
 
 
 def _bench_profile_args(p):
@@ -893,7 +893,8 @@ def build_parser():
     serve.add_argument("--key-file", metavar="PATH",
                        help="the robot's link key (64 hex digits; default: a fresh key in a new temporary file)")
     serve.add_argument("--pty", action="store_true",
-                       help="the robot: also a read-only pty carrying both boards' UART frames (for ddr monitor)")
+                       help="the robot: also two read-only ptys, the slave UART's frames to and from the slave "
+                            "(for ddr monitor --from master / --from slave)")
     serve.add_argument("--oled", metavar="PAGE.png", help="the robot: write its OLED page as a PNG as it changes")
     serve.set_defaults(func=cmd_sim_serve)
 
@@ -1017,6 +1018,9 @@ def build_parser():
     mo.add_argument("--baud", type=BAUD, default=115200, help="serial speed (default 115200)")
     mo.add_argument("--count", type=COUNT, help="stop after N frames (default: run until Ctrl-C)")
     mo.add_argument("--duration", type=POSITIVE, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
+    mo.add_argument("--from", dest="sender", choices=("master", "slave"), help="who sends on this line (one "
+                    "direction of the UART: ddr sim serve --robot --pty's taps): its modes by name, its sequence "
+                    "gaps (default: guessed from each message)")
     mo.set_defaults(func=cmd_monitor)
 
     lg = sub.add_parser("log", help="the slave's telemetry to CSV (sysid reads it as is)",

@@ -1,6 +1,7 @@
 # ddr monitor: every frame decoded off a serial port (any pyserial URL), one line each, and the rejected-frame
 # counters on exit. Passive: it sends nothing, so it can sit on a line with a generic serial tool's adapter. On the
-# master's host link (its first frame is HELLO) modes and faults are the master's.
+# master's host link (its first frame is HELLO) modes and faults are the master's; on one direction of the UART
+# (--from master|slave, else guessed from the messages) the sender's, and sequence gaps are counted per sender.
 import os
 import sys
 import time
@@ -46,11 +47,72 @@ def master_line(t_s, msg):
     return "%9.3f %-11s %-10s seq=%-3d %s%s" % (t_s, "from-master", msg.name, msg.seq, " ".join(fields), ack)
 
 
-def summary(peer, shown):
+def uart_master_line(t_s, msg):
+    """A monitor line for a frame the master sent the slave on their UART: its HEARTBEAT's mode and fault named
+    as the master's."""
+    return _uart_line(t_s, msg, "to-slave", _MASTER)
+
+
+def slave_line(t_s, msg):
+    """A monitor line for a frame the slave sent (its HEARTBEAT too: direction from-slave)."""
+    return _uart_line(t_s, msg, "from-slave", {})
+
+
+def _uart_line(t_s, msg, direction, names):
+    ack = " ack_req" if msg.flags & frame.FLAG_ACK_REQ else ""
+    fields = []
+    for n, v in zip(protocol.fields(msg.msg_id), msg.values):
+        f = names.get((msg.msg_id, n))
+        fields.append("%s=%s" % (_MASTER_FIELD.get((msg.msg_id, n), n) if names else n,
+                                 f(v) if f else wire_text.field_text(msg.msg_id, n, v)))
+    return "%9.3f %-10s %-10s seq=%-3d %s%s" % (t_s, direction, msg.name, msg.seq, " ".join(fields), ack)
+
+
+SENDERS = ("master", "slave")
+
+
+class Senders:
+    """Who sent each frame (the --from given, else the message's own direction, else the sender this line's
+    first frame of known direction named) and the sequence gaps per sender: each node numbers its own frames."""
+
+    def __init__(self, sender=None):
+        self.fixed = sender
+        self.guess = None
+        self.gaps = {}
+        self._last = {}
+
+    def feed(self, msg, host_link=False):
+        who = "master" if host_link else self.fixed
+        if who is None:
+            known = "master" if msg.msg_id in wire_text.TO_SLAVE else \
+                "slave" if msg.msg_id in wire_text.FROM_SLAVE else None
+            if self.guess is None and known is not None:
+                self.guess = known  # the frames before it, of unknown sender, were its (one sender a line)
+                if "?" in self._last:
+                    self._last.setdefault(known, self._last.pop("?"))
+                    self.gaps[known] = self.gaps.get(known, 0) + self.gaps.pop("?", 0)
+            who = known or self.guess
+        key = who or "?"
+        last = self._last.get(key)
+        if last is not None and msg.seq != last:
+            self.gaps[key] = self.gaps.get(key, 0) + ((msg.seq - last - 1) & 0xFF)
+        self.gaps.setdefault(key, 0)
+        self._last[key] = msg.seq
+        return who
+
+    def text(self):
+        total = "sequence gaps %d" % sum(self.gaps.values())
+        if len(self.gaps) < 2:
+            return total
+        return total + " (%s)" % ", ".join("from %s %d" % ("unknown" if k == "?" else k, v)
+                                           for k, v in sorted(self.gaps.items()))
+
+
+def summary(peer, shown, senders=None):
     st = peer.stats()
     rejected = " ".join("%s %d" % (k, v) for k, v in st.items() if k not in ("received", "seq_gap"))
-    return "monitor: %d frames decoded (%d shown); rejected: %s; sequence gaps %d" % (
-        st["received"], shown, rejected, st["seq_gap"])
+    gaps = senders.text() if senders is not None else "sequence gaps %d" % st["seq_gap"]
+    return "monitor: %d frames decoded (%d shown); rejected: %s; %s" % (st["received"], shown, rejected, gaps)
 
 
 def _quiet_stdout():
@@ -63,10 +125,14 @@ def _quiet_stdout():
         pass
 
 
-def run(url, count=None, duration=None, baudrate=115200, out=None, err=None, ser=None):
+def run(url, count=None, duration=None, baudrate=115200, out=None, err=None, ser=None, sender=None):
     """Print frames until count frames, duration seconds, Ctrl-C, a closed pipe or a lost link; returns 0, or
-    raises DdrError (cannot open, link lost) after the counters are printed."""
+    raises DdrError (cannot open, link lost) after the counters are printed. sender: "master" or "slave", who
+    sends every frame on this line (one direction of a UART tap); None: guessed frame by frame."""
     import serial
+
+    if sender not in (None,) + SENDERS:
+        raise DdrError("--from %s: master or slave" % sender)
 
     out = out or sys.stdout
     err = err or sys.stderr
@@ -80,6 +146,7 @@ def run(url, count=None, duration=None, baudrate=115200, out=None, err=None, ser
     shown = 0
     lost = None
     master = False  # the master's host link: it says HELLO first
+    senders = Senders(sender)
     try:
         while count is None or shown < count:
             if duration is not None and time.monotonic() - t0 >= duration:
@@ -97,7 +164,9 @@ def run(url, count=None, duration=None, baudrate=115200, out=None, err=None, ser
             while peer.inbox and (count is None or shown < count):
                 msg = peer.inbox.popleft()
                 master = master or msg.msg_id == H.HELLO
-                line = master_line if master else wire_text.frame_line
+                who = senders.feed(msg, master)
+                line = master_line if master else uart_master_line if who == "master" else \
+                    slave_line if who == "slave" else wire_text.frame_line
                 out.write(line(msg.t_rx - t0, msg) + "\n")
                 shown += 1
             peer.inbox.clear()
@@ -109,7 +178,7 @@ def run(url, count=None, duration=None, baudrate=115200, out=None, err=None, ser
             _quiet_stdout()
     finally:
         ser.close()
-        err.write(summary(peer, shown) + "\n")
+        err.write(summary(peer, shown, senders) + "\n")
         err.flush()
     if lost:
         raise DdrError("link lost: %s: %s" % (url, lost))

@@ -72,9 +72,14 @@ def robot_key(path):
     return key, path, folder
 
 
+def _sigterm_as_ctrl_c():
+    """SIGTERM from here on is Ctrl-C: what this process made (the temporary key's folder) is removed either way.
+    Set before anything is made or printed (a SIGTERM right after the first line used to skip the clean-up)."""
+    signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
+
+
 def _wait(alive, error, what):
     """Until Ctrl-C (or SIGTERM), or the simulation stops by itself."""
-    signal.signal(signal.SIGTERM, lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
         while alive():
             time.sleep(0.2)
@@ -90,6 +95,7 @@ def serve_slave(args):
     from sim.slave_sim import SlaveSim
 
     _check(args)
+    _sigterm_as_ctrl_c()
     try:
         ep = PtyEndpoint(SlaveSim(link=True, seed=args.seed, store_path=args.store), realtime=True,
                          speed=args.speed, tcp_port=args.tcp)
@@ -111,6 +117,7 @@ def serve_robot(args):
     from sim.robot_sim import RobotSim
 
     _check(args)
+    _sigterm_as_ctrl_c()
     key, key_path, key_folder = robot_key(args.key_file)
     port = ROBOT_PORT if args.tcp is None else args.tcp
     try:
@@ -120,18 +127,20 @@ def serve_robot(args):
             key_folder.cleanup()
         raise DdrError("--tcp %d: %s (--tcp 0 picks any free port)" % (port, exc.strerror or exc)) from None
     robot = RobotSim(seed=args.seed, store_path=args.store, listener=listener, key=key, oled=bool(args.oled))
-    tap = UartTap(robot.slave.up, robot.slave.down) if args.pty else None
+    # one pty per direction: each carries one sender's frames (its modes, its sequence numbers) for ddr monitor
+    taps = (UartTap(robot.slave.down), UartTap(robot.slave.up)) if args.pty else ()
     png = OledPng(args.oled, robot.master.i2c) if args.oled else None
 
     def on_step(r):
         if png is not None:
             png.update()
-        if tap is not None:
+        for tap in taps:
             tap.drain()
 
     server = RobotServer(robot, speed=args.speed, on_step=on_step)
     server.start()
-    extra = "  slave UART tap %s (read-only)" % tap.path if tap is not None else ""
+    extra = ("  slave UART taps: to-slave %s from-slave %s (read-only; ddr monitor --from master / --from slave)"
+             % (taps[0].path, taps[1].path) if taps else "")
     if png is not None:
         extra += "  OLED %s" % args.oled
     temporary = " (temporary: removed when this stops)" if key_folder is not None else ""
@@ -145,5 +154,5 @@ def serve_robot(args):
         robot.slave.close()
         if key_folder is not None:
             key_folder.cleanup()
-        if tap is not None:
+        for tap in taps:
             tap.close()

@@ -50,7 +50,7 @@ def test_the_simulated_slave_frame_by_frame(slave):
     assert tlm[-1].endswith("mode=ARMED flags=CONFIG_DEFAULTS|STALE_COMMAND")  # armed, no speed command yet
     assert " sp_l_crad_s=0 " in tlm[-1] and " duty_l=0 " in tlm[-1]
     hb = [ln for ln in lines if " HEARTBEAT " in ln]
-    assert hb and hb[0].split()[1] == "-" and hb[0].endswith("status=CONFIG_DEFAULTS|STALE_COMMAND last_err=RUNNING_ON_DEFAULTS")
+    assert hb and hb[0].split()[1] == "from-slave" and hb[0].endswith("status=CONFIG_DEFAULTS|STALE_COMMAND last_err=RUNNING_ON_DEFAULTS")
     for ln in lines:
         t, direction, name, seq = ln.split()[:4]
         assert float(t) >= 0 and seq.startswith("seq=")

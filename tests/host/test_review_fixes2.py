@@ -87,13 +87,15 @@ def test_sim_serve_robot_says_the_key_is_temporary_and_removes_it_on_sigterm(tmp
     import sys
 
     ddr = os.path.join(os.path.dirname(sys.executable), "ddr")
-    p = subprocess.Popen([ddr, "sim", "serve", "--robot", "--tcp", "0", "--store", str(tmp_path / "slave.json")],
+    p = subprocess.Popen([ddr, "sim", "serve", "--robot", "--tcp", "0", "--pty", "--store", str(tmp_path / "slave.json")],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = p.stdout.readline()
         m = re.search(r"key (\S+) \(temporary: removed when this stops\)", line)
         assert m, line
         assert os.path.isfile(m.group(1))
+        assert re.search(r"  slave UART taps: to-slave /dev/pts/\d+ from-slave /dev/pts/\d+ \(read-only; ddr monitor "
+                         r"--from master / --from slave\)", line), line
     finally:
         p.terminate()
         p.wait(timeout=10)
@@ -130,3 +132,49 @@ def test_log_and_bench_motor_refuse_the_masters_host_link_and_leave_no_file(tmp_
             assert not out.exists()
     finally:
         robot.close()
+
+
+def test_the_robots_uart_taps_one_per_direction_and_monitor_names_each_senders_modes():
+    import serial
+
+    from ddr import monitor
+    from sim.endpoint import UartTap
+    from sim.robot_sim import RobotSim
+
+    r = RobotSim()
+    to_slave, from_slave = UartTap(r.slave.down), UartTap(r.slave.up)
+    sers = [serial.serial_for_url(t.path, timeout=0.05) for t in (to_slave, from_slave)]
+    try:
+        r.run(1.5)
+        got = {}
+        for name, ser, sender in (("to", sers[0], "master"), ("from", sers[1], None)):
+            out, err = io.StringIO(), io.StringIO()
+            assert monitor.run(ser.port, count=40, duration=2.0, out=out, err=err, ser=ser, sender=sender) == 0
+            got[name] = (out.getvalue().splitlines(), err.getvalue())
+        lines, err = got["to"]
+        beats = [x for x in lines if " HEARTBEAT " in x]
+        assert beats and all(" to-slave   HEARTBEAT  " in x and " mode=IDLE fault=none " in x for x in beats), beats
+        assert all(" from-slave " not in x for x in lines) and err.endswith("; sequence gaps 0\n"), err
+        lines, err = got["from"]
+        beats = [x for x in lines if " HEARTBEAT " in x]
+        # guessed: a HEARTBEAT before any frame of known direction is "-", those after it the slave's
+        assert " -          HEARTBEAT  seq=0 " in beats[0]
+        assert beats[1:] and all(" from-slave HEARTBEAT  " in x and " mode=DISARMED " in x for x in beats[1:]), beats
+        assert any(" TELEMETRY " in x for x in lines) and err.endswith("; sequence gaps 0\n"), err
+    finally:
+        to_slave.close()
+        from_slave.close()
+
+
+def test_monitor_counts_sequence_gaps_per_sender():
+    from common import messages as M
+    from ddr.link import Message
+    from ddr.monitor import Senders
+
+    s = Senders()
+    for msg_id, seq in ((M.TELEMETRY, 10), (M.SET_SPEED, 200), (M.HEARTBEAT, 11), (M.SET_SPEED, 201),
+                        (M.TELEMETRY, 13), (M.HEARTBEAT, 14)):
+        s.feed(Message(msg_id, seq, 0, (), 0.0))
+    assert s.gaps == {"slave": 1, "master": 0} and s.text() == "sequence gaps 1 (from master 0, from slave 1)"
+    fixed = Senders("master")
+    assert fixed.feed(Message(M.HEARTBEAT, 1, 0, (), 0.0)) == "master"
