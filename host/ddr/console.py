@@ -3,6 +3,7 @@
 # The slave's commands are a table (ddr.console_slave), the master's another (ddr.console_master); choose() picks.
 import os
 import shlex
+import signal
 import sys
 import threading
 import time
@@ -66,6 +67,7 @@ class Session:
         self.keepalive_hz = keepalive_hz
         self.link = None
         self.quit = False
+        self.interrupted = None  # the KeyboardInterrupt (Ctrl-C) or Terminated a command was stopped by
         self._say_lock = threading.Lock()
         self._keepalive = None
         self._t0 = time.monotonic()
@@ -160,8 +162,11 @@ class Session:
                 self.say("error: %s" % exc)
         except DdrError as exc:
             self.say("error: %s" % exc)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             self.say("interrupted")
+            self.interrupted = exc
+            if isinstance(exc, Terminated):
+                raise
         return False
 
     def completions(self, text):
@@ -190,6 +195,8 @@ class Session:
             if echo:
                 self.say("> " + line)
             failed |= not self.execute(line)
+            if self.interrupted is not None:  # Ctrl-C ends a script (the rest was written for a robot that moved)
+                return 130
             if self.quit:
                 break
         return 1 if failed else 0
@@ -230,6 +237,8 @@ class Session:
             while not self.quit:
                 try:
                     line = prompt.prompt("ddr> ")
+                except Terminated:
+                    raise
                 except KeyboardInterrupt:
                     continue
                 except EOFError:
@@ -329,19 +338,42 @@ def choose(url, key_file=None, baudrate=115200):
     return [console_slave.TABLE], open_serial(baudrate=baudrate), 5.0
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM: stops a command as Ctrl-C does, and ends the console (disarming first) even at its prompt."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def _on_sigterm():
+    """SIGTERM raises Terminated from here on (the main thread only); returns the handler to restore, or None."""
+    try:
+        return signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread (a test's console): signals are not ours to take
+        return None
+
+
 def run(tables, url, stdin=None, out=None, keepalive_hz=5.0, open_link=None, sleep=time.sleep):
-    """ddr console: connect, then a prompt on a terminal or the commands in stdin; the exit code."""
+    """ddr console: connect, then a prompt on a terminal or the commands in stdin; the exit code (130 after
+    Ctrl-C in a script, 143 after SIGTERM: the board's table disarms it first, as on quit)."""
     stdin = stdin or sys.stdin
     s = Session(tables, open_link or open_serial(), url, out=out, sleep=sleep, keepalive_hz=keepalive_hz)
     s.connect()  # LinkError (a DdrError): one line, exit 2
+    previous = _on_sigterm()
     try:
-        for table in s.tables:
-            if table.on_start is not None:
-                table.on_start(s)
-        if stdin.isatty() and (out or sys.stdout).isatty():
-            rc = s.run_interactive()
-        else:
-            rc = s.run_script(stdin)
+        try:
+            for table in s.tables:
+                if table.on_start is not None:
+                    table.on_start(s)
+            if stdin.isatty() and (out or sys.stdout).isatty():
+                rc = s.run_interactive()
+            else:
+                rc = s.run_script(stdin)
+        except Terminated:
+            rc = 143
+        except KeyboardInterrupt:  # Ctrl-C between a script's commands
+            rc = 130
         for table in s.tables:
             if table.on_exit is not None and s.link is not None and not s.lost():
                 try:
@@ -351,4 +383,6 @@ def run(tables, url, stdin=None, out=None, keepalive_hz=5.0, open_link=None, sle
         return rc
     finally:
         s.close()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 

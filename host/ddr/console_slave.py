@@ -125,10 +125,13 @@ def _drive(s, args, msg_id, usage, lo, hi, scale, unit):
             s.sleep(REPEAT_S)
             link.send(msg_id, values)
         s.sleep(REPEAT_S)
-    except KeyboardInterrupt:
-        link.send(msg_id, (0, 0, ttl))
-        s.say("%s 0 0: stopped early" % name)
-        return
+    except KeyboardInterrupt:  # (Ctrl-C, or SIGTERM): the wheels stop, then the script ends (console.run)
+        try:
+            _request(s, msg_id, (0, 0, ttl))  # acknowledged, retried: a lost stop would leave the setpoint
+            s.say("%s 0 0: stopped early" % name)
+        except LinkError as exc:
+            s.say("%s 0 0 not acknowledged (%s): the command lapses in %d ms" % (name, exc, ttl))
+        raise
     s.say("held %g s; the command lapses in %d ms" % (hold, ttl))
 
 

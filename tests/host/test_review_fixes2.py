@@ -178,3 +178,68 @@ def test_monitor_counts_sequence_gaps_per_sender():
     assert s.gaps == {"slave": 1, "master": 0} and s.text() == "sequence gaps 1 (from master 0, from slave 1)"
     fixed = Senders("master")
     assert fixed.feed(Message(M.HEARTBEAT, 1, 0, (), 0.0)) == "master"
+
+
+def _console_robot(tmp_path):
+    import sys
+
+    sys.path.insert(0, os.path.dirname(__file__))
+    from test_console import Robot
+
+    return Robot(tmp_path)
+
+
+def test_ctrl_c_during_speed_for_stops_the_wheels_and_ends_the_script_with_130(tmp_path):
+    from common import messages as M
+    from ddr import console
+
+    robot = _console_robot(tmp_path)
+    calls = []
+
+    def sleep(seconds):  # the wait of `--for`, Ctrl-C on its 5th step
+        calls.append(seconds)
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        robot.ep.advance(seconds)
+
+    out = io.StringIO()
+    try:
+        rc = console.run([console_slave.TABLE], robot.path, stdin=io.StringIO("arm\nspeed 10 10 --for 6\nstatus\n"),
+                         out=out, keepalive_hz=0, open_link=SLOW_ACK, sleep=sleep)
+        assert rc == 130
+        text = out.getvalue()
+        assert "SET_SPEED 0 0: stopped early\ninterrupted\n" in text and "> status" not in text, text
+        node = robot.ep.sim.node
+        assert [w.setpoint for w in node.loop.wheels] == [0.0, 0.0] and node.mode == M.DISARMED
+    finally:
+        robot.close()
+
+
+def test_sigterm_in_a_scripted_console_disarms_before_it_exits(tmp_path):
+    import signal
+
+    from common import messages as M
+    from ddr import console
+
+    robot = _console_robot(tmp_path)
+
+    class Stdin:
+        def isatty(self):
+            return False
+
+        def __iter__(self):
+            yield "arm\n"
+            os.kill(os.getpid(), signal.SIGTERM)  # (handled at once, in this the main thread)
+            yield "status\n"
+
+    before = signal.getsignal(signal.SIGTERM)
+    out = io.StringIO()
+    try:
+        rc = console.run([console_slave.TABLE], robot.path, stdin=Stdin(), out=out, keepalive_hz=0,
+                         open_link=SLOW_ACK, sleep=robot.ep.advance)
+        assert rc == 143
+        assert out.getvalue().splitlines() == ["> arm", "mode ARMED", "mode DISARMED"]
+        assert robot.ep.sim.node.mode == M.DISARMED
+        assert signal.getsignal(signal.SIGTERM) is before
+    finally:
+        robot.close()
