@@ -6,6 +6,8 @@ from common import messages as M
 from ddr import telemetry_view, wire_text
 from ddr.console import Command, CommandTable, ConsoleError, number
 from ddr.link import LinkError
+from slave import config as slave_config
+from slave.store import gains_from_e4
 
 SPEED_MAX_RAD_S = 100.0  # what SET_SPEED may carry (the slave clamps to its rated top speed)
 TTL_MAX_MS = 300  # the slave holds a command at most this long (docs/protocol.md)
@@ -186,6 +188,7 @@ def _gains(s, args):
             raise ConsoleError("usage: gains set l|r|both KP KI AWC_GAIN")
         side = _side(args[1])
         e4 = tuple(_gain_e4(t, n) for t, n in zip(args[2:], GAIN_NAMES))
+        _check_gains(s, side, e4)
         _request(s, M.SET_GAINS, (side,) + e4)
         s.say("SET_GAINS %s: OK" % wire_text.SIDES[side])
         for k in ((0, 1) if side == 2 else (side,)):
@@ -199,6 +202,40 @@ def _gains(s, args):
     side = _side(args[0]) if args else 2
     for k in ((0, 1) if side == 2 else (side,)):
         s.say(_gains_text(k, _read_gains(s, k)))
+
+
+def _firmware_rule(what, check):
+    """check() is the firmware's own (slave.config): its ValueError becomes one line naming the bound, before
+    anything is sent (the slave would only answer BAD_ARG)."""
+    try:
+        check()
+    except ValueError as exc:
+        raise ConsoleError("%s: %s (the slave refuses it: nothing was sent; docs/anti-windup.md)" % (what, exc)) \
+            from None
+
+
+def _check_gains(s, side, e4):
+    """SET_GAINS by the slave's rule (slave.config.check_gains, as ddr gains checks): with the estimator and loop
+    rate the board runs. (Not DISARMED: the slave refuses SET_GAINS with BAD_STATE whatever the gains.)"""
+    if s.known_mode() not in (None, M.DISARMED):
+        return
+    c = _read_config(s)
+    estimator, hz = wire_text.ESTIMATORS[c["estimator"]], c["loop_hz"]
+    for k in ((0, 1) if side == 2 else (side,)):
+        name = "gains_" + "lr"[k]
+        _firmware_rule("gains set %s" % wire_text.SIDES[side],
+                       lambda: slave_config.check_gains(name, gains_from_e4(e4), estimator, hz))
+
+
+def _check_config(s, c):
+    """SET_CONFIG by the slave's rule: slave.config.merged on what the slave would store (slave/node.py's
+    _set_config: the eight fields over its gains)."""
+    cfg = {"decode": c["decode"], "estimator": wire_text.ESTIMATORS[c["estimator"]], "ma_window": c["ma_window"],
+           "loop_hz": c["loop_hz"], "awc": wire_text.AWC_MODES[c["awc"]], "pll_bandwidth": c["pll_bw"] / 10.0,
+           "duty_limit": c["duty_limit"], "deadzone_comp": c["deadzone"]}
+    for k in (0, 1):
+        cfg["gains_" + "lr"[k]] = gains_from_e4(_read_gains(s, k))
+    _firmware_rule("config set", lambda: slave_config.merged(cfg))
 
 
 def _read_config(s):
@@ -243,6 +280,7 @@ def _config(s, args):
         changes[name] = _config_value(name, text)
     c = _read_config(s)
     c.update(changes)
+    _check_config(s, c)
     _request(s, M.SET_CONFIG, tuple(c[n] for n in CONFIG_NAMES))
     s.say("SET_CONFIG: OK")
     back = _read_config(s)

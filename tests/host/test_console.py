@@ -82,7 +82,8 @@ def test_gains_round_trip_bit_exact(robot, tmp_path):
 def test_unsafe_gains_and_too_many_decimals_are_refused(robot):
     rc, out = robot.script("gains set r 500 1 1\ngains set l 45.00001 1 1\n")
     assert rc == 1
-    assert replies(out, "gains set r 500 1 1") == ["error: SET_GAINS refused: BAD_ARG (the slave is DISARMED)"]
+    assert replies(out, "gains set r 500 1 1") == ["error: gains set r: gains_r.kp must be at most 55 duty per rad/s "
+                                                   "(the slave refuses it: nothing was sent; docs/anti-windup.md)"]
     assert replies(out, "gains set l 45.00001 1 1") == [
         "error: kp: a number from 0 to 107374.1823 with at most 4 decimals, got '45.00001'"]
 

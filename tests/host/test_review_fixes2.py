@@ -243,3 +243,23 @@ def test_sigterm_in_a_scripted_console_disarms_before_it_exits(tmp_path):
         assert signal.getsignal(signal.SIGTERM) is before
     finally:
         robot.close()
+
+
+def test_console_checks_config_and_gains_by_the_firmwares_rules_and_names_the_bound(tmp_path):
+    robot = _console_robot(tmp_path)
+    try:
+        rc, out = robot.script("config set ma_window=4\ngains set both 100 1 1\ngains set r 45 2000 8\n")
+        assert rc == 1
+        assert out.splitlines() == [
+            "> config set ma_window=4",
+            "error: config set: ma_window must be at most 2 at 100 Hz (a longer average destabilises the loop) (the "
+            "slave refuses it: nothing was sent; docs/anti-windup.md)",
+            "> gains set both 100 1 1",
+            "error: gains set both: gains_l.kp must be at most 55 duty per rad/s (the slave refuses it: nothing was "
+            "sent; docs/anti-windup.md)",
+            "> gains set r 45 2000 8",
+            "error: gains set r: gains_r.ki must be at most 1250 duty per rad with kp 45 and the ma estimator (the "
+            "slave refuses it: nothing was sent; docs/anti-windup.md)"]
+        assert robot.ep.sim.node.parser.rejected() == 0 and robot.ep.sim.node.overrides.get("ma_window") is None
+    finally:
+        robot.close()
