@@ -16,6 +16,7 @@ STREAM_HZ = 5  # POSE rate asked for when a command needs it and no stream is on
 WATCH_HZ = 10  # watch's rate (it refreshes every 0.1 s)
 STEP_S = 0.05  # how often waits look again (through session.sleep, so a stepped simulator advances)
 MODE_S = 3.0  # arm, disarm, clear, config set: how long the mode may take to follow (clear goes through BOOT)
+FRESH_MODE_S = 0.6  # a refusal's mode: the master's next HEARTBEAT (every 0.5 s) or POSE within this
 START_S = 3.0  # wait: how long a goal may take to show RUNNING
 GOAL_S = 600.0  # wait: how long a goal may run
 PROBE_S = 1.5  # how long a socket:// port has to answer with HELLO to be taken for the master
@@ -133,11 +134,13 @@ def _keyed(s, what):
 
 
 def _refused(s, exc):
-    """A refusal says the robot's mode too."""
-    mode = _known_mode(s)
-    if "refused" in str(exc) and mode is not None:
-        return LinkError("%s (the robot is %s)" % (exc, mode_name(mode)))
-    return exc
+    """A refusal says the robot's mode too: from a POSE or HEARTBEAT received after it (the newest one from before
+    may predate an ESTOP the refusal already saw), or "mode unknown"."""
+    link = s.link
+    if "refused" not in str(exc) or link is None:
+        return exc
+    msg = None if link.error else _next(s, lambda m: _mode_of(m) is not None, FRESH_MODE_S, seen=link.received)
+    return LinkError("%s (%s)" % (exc, "mode unknown" if msg is None else "the robot is " + mode_name(_mode_of(msg))))
 
 
 def _signed(s, what, fn, *args, **kw):

@@ -263,3 +263,35 @@ def test_console_checks_config_and_gains_by_the_firmwares_rules_and_names_the_bo
         assert robot.ep.sim.node.parser.rejected() == 0 and robot.ep.sim.node.overrides.get("ma_window") is None
     finally:
         robot.close()
+
+
+def test_a_masters_refusal_names_the_mode_seen_after_it_or_says_unknown():
+    import sys
+    import types
+
+    sys.path.insert(0, os.path.dirname(__file__))
+    from test_console_master import SteppedRobot, script
+
+    from ddr import console_master
+    from ddr.link import LinkError
+
+    bridge = SteppedRobot()
+    try:
+        s = bridge.session()
+        rc, out = script(s, "stream 20\narm\ngoto 1 0\nestop\ngoto 0 1\n")
+        goto = out.split("> goto 0 1\n", 1)[1].splitlines()
+        assert goto == ["error: GOTO refused: BAD_STATE (the robot is ESTOP)"], out
+    finally:
+        bridge.close()
+
+    class Silent:  # a link on which no POSE or HEARTBEAT comes after the refusal
+        received = 0
+        error = None
+
+        def wait_for(self, pred, timeout_s, seen=None):
+            return None
+
+    link = Silent()
+    s = types.SimpleNamespace(link=link, require_link=lambda: link, sleep=lambda t: None)
+    exc = console_master._refused(s, LinkError("SET_MODE refused: BAD_STATE"))
+    assert str(exc) == "SET_MODE refused: BAD_STATE (mode unknown)"
