@@ -80,9 +80,11 @@ class Session:
             self.out.flush()
 
     def connect(self, url=None):
+        """Open url (default: the last one that worked); self.url changes only once it opened."""
         self.disconnect()
-        self.url = url or self.url
-        self.link = self.open_link(self.url)  # LinkError: cannot open
+        url = url or self.url
+        self.link = self.open_link(url)  # LinkError: cannot open (self.url stays the last that worked)
+        self.url = url
         if self.keepalive_hz > 0 and self._keepalive is None:
             self._keepalive = threading.Thread(target=self._keep_alive, name="ddr-console-keepalive", daemon=True)
             self._keepalive.start()

@@ -295,3 +295,20 @@ def test_a_masters_refusal_names_the_mode_seen_after_it_or_says_unknown():
     s = types.SimpleNamespace(link=link, require_link=lambda: link, sleep=lambda t: None)
     exc = console_master._refused(s, LinkError("SET_MODE refused: BAD_STATE"))
     assert str(exc) == "SET_MODE refused: BAD_STATE (mode unknown)"
+
+
+def test_reconnect_to_a_bad_url_keeps_the_last_one_that_worked(tmp_path):
+    robot = _console_robot(tmp_path)
+    try:
+        rc, out = robot.script("reconnect /dev/nonexist\nreconnect\nstatus\n")
+        assert rc == 1
+        assert replies_of(out, "reconnect /dev/nonexist")[0].startswith("error: ")
+        assert replies_of(out, "reconnect") == ["connected to %s" % robot.path]
+        assert replies_of(out, "status")[0].startswith("mode DISARMED ")
+    finally:
+        robot.close()
+
+
+def replies_of(out, command):
+    block = out.split("> " + command + "\n", 1)[1]
+    return block.split("\n> ", 1)[0].rstrip("\n").split("\n")
