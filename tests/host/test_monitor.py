@@ -3,6 +3,8 @@
 # loop:// port and a localhost TCP server.
 import io
 import os
+import re
+import select
 import signal
 import socket
 import subprocess
@@ -143,10 +145,20 @@ def _monitor(url, *extra):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
 
 
+def _first_line(proc, talker, tries=60, burst=50):
+    """The monitor's first stdout line, within `tries` seconds: a bounded wait on the pipe (while nothing has been
+    read, Python's buffer is empty and the pipe's readiness tells), with `burst` frames sent before each wait."""
+    for _ in range(tries):
+        if burst:
+            talker.burst(burst)
+        if select.select([proc.stdout], [], [], 1.0)[0]:
+            return proc.stdout.readline()
+    raise AssertionError("ddr monitor printed nothing in %d s" % tries)
+
+
 def test_head_closing_the_pipe_is_a_clean_exit(talker):
     proc = _monitor(talker.url)
-    talker.burst()
-    assert " TELEMETRY " in proc.stdout.readline()  # as `| head -1` reads
+    assert " TELEMETRY " in _first_line(proc, talker)  # as `| head -1` reads
     proc.stdout.close()
     try:
         talker.burst()  # the next lines meet the closed pipe (unless the rest of the first burst did already)
@@ -158,21 +170,31 @@ def test_head_closing_the_pipe_is_a_clean_exit(talker):
 
 
 def test_ctrl_c_is_a_clean_exit_with_the_counters(talker):
+    # (pyserial's socket:// open() discards what arrived before it returned, so a burst may be lost: bursts of 3
+    # are sent until the monitor shows one, and the counters are read as multiples of 3)
     proc = _monitor(talker.url)
-    talker.burst(3)
-    for _ in range(3):
+    assert " TELEMETRY " in _first_line(proc, talker, burst=3)
+    for _ in range(2):  # the rest of that burst (the monitor flushes each line)
         assert " TELEMETRY " in proc.stdout.readline()
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=60) == 0
     err = proc.stderr.read()
-    assert err == ("monitor: 3 frames decoded (3 shown); rejected: crc_err 0 cobs_err 0 overflow 0 bad_len 0 "
-                   "bad_version 0 unknown_id 0; sequence gaps 0\n")
+    m = re.fullmatch(r"monitor: (\d+) frames decoded \((\d+) shown\); rejected: crc_err 0 cobs_err 0 overflow 0 "
+                     r"bad_len 0 bad_version 0 unknown_id 0; sequence gaps (\d+)\n", err)
+    assert m and m.group(1) == m.group(2) and int(m.group(1)) % 3 == 0 and int(m.group(3)) % 3 == 0, err
 
 
 def test_count_stops_it_and_a_closed_socket_is_one_line(talker):
     proc = _monitor(talker.url, "--count", "5")
-    talker.burst(8)
-    out, err = proc.communicate(timeout=60)
+    for _ in range(60):  # bursts until it has its 5 (a first one may meet the port still opening)
+        talker.burst(8)
+        try:
+            out, err = proc.communicate(timeout=1.0)
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    else:
+        raise AssertionError("ddr monitor --count 5 never finished")
     assert proc.returncode == 0 and len(out.splitlines()) == 5
     proc = _monitor(talker.url)  # the talker accepts once: this one finds the port closed
     talker.close()
