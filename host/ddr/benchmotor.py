@@ -101,6 +101,7 @@ def run(link, port, profile, side, out, pace=None, ttl_ms=TTL_MS, refresh_s=REFR
     writer = rec = None
     failure = None
     interrupted = False
+    piped = False
     moved = False
     try:
         writer = logger.TelemetryCsv(stream, name, comments)
@@ -125,8 +126,9 @@ def run(link, port, profile, side, out, pace=None, ttl_ms=TTL_MS, refresh_s=REFR
                 raise logger.LinkLost("no telemetry for %g s: the link is lost" % silence_s)
     except KeyboardInterrupt:
         interrupted = True
-    except BrokenPipeError:
+    except BrokenPipeError:  # `--csv - | head`: the reader has what it wanted; the motors are stopped all the same
         logger._quiet_stdout()
+        piped = True
     except DdrError as exc:
         failure = exc
     finally:
@@ -142,7 +144,11 @@ def run(link, port, profile, side, out, pace=None, ttl_ms=TTL_MS, refresh_s=REFR
         logger.close(stream)
     kept = "%s kept in %s" % (logger.summary(rec) if rec else "0 rows", name)
     if failure is not None:
-        raise DdrError("%s%s%s" % (failure, stopped, "" if isinstance(failure, logger.OutputError) else "; " + kept))
+        if isinstance(failure, logger.OutputError):  # (exit 1, as every ddr command on a full disk)
+            raise logger.OutputError("%s%s" % (failure, stopped))
+        raise DdrError("%s%s; %s" % (failure, stopped, kept))
+    if piped:
+        return 128 + 13
     if interrupted:
         print("ddr: interrupted%s; %s" % (stopped, kept), file=sys.stderr)
         return 130

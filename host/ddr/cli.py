@@ -1197,7 +1197,7 @@ def main(argv=None):
         return code
     except DdrError as exc:
         print("ddr: error: %s" % exc, file=sys.stderr)
-        return 2
+        return getattr(exc, "exit_code", 2)  # 2: a user mistake; 1: an output that could not be written
     except KeyboardInterrupt:
         print("ddr: interrupted", file=sys.stderr)
         return 130

@@ -27,7 +27,7 @@ SILENCE_S = 1.0  # no telemetry for this long (host clock) is a lost link: the s
 
 
 class OutputError(DdrError):
-    pass
+    exit_code = 1  # a full disk or an unwritable output: as every ddr command ends on one
 
 
 class LinkLost(DdrError):
@@ -295,7 +295,7 @@ def run(port, out, duration_s=None, frames=None, silence_s=SILENCE_S, link=None)
         return 130
     except BrokenPipeError:  # `ddr log --out - | head`: the reader has what it wanted
         _quiet_stdout()
-        return 0
+        return 128 + 13  # as every ddr command ends on a closed pipe: as a process SIGPIPE killed
     except LinkLost as exc:
         finish(writer, stream, "link lost: %s: %s" % (exc, summary(rec)))
         raise DdrError("%s; %s kept in %s" % (exc, summary(rec), name)) from None

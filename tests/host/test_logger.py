@@ -197,8 +197,9 @@ def test_a_gap_is_recorded_on_the_row_after_it(robot):
 
 def test_a_full_disk_is_one_line_and_a_failure(robot):
     ep, link, path = robot
-    with pytest.raises(DdrError, match=r"^cannot write /dev/full: No space left on device \(0 rows kept\)$"):
+    with pytest.raises(DdrError, match=r"^cannot write /dev/full: No space left on device \(0 rows kept\)$") as e:
         drive(ep, lambda: logger.run(path, "/dev/full", frames=5, link=link, silence_s=60.0))
+    assert getattr(e.value, "exit_code", 2) == 1  # ddr's exit on an output it could not write, as everywhere
 
 
 class FillsUp(io.StringIO):
