@@ -18,7 +18,7 @@ CURVE = 0x54
 
 FORMATS = {
     HELLO: "<IIBBB",
-    POSE: "<IiihhhhhhhBBBB",
+    POSE: "<IiihhhhhhhBBBBB",
     HOST_STATS: "<HHHHHHHHBB",
     STOP: "<B",
     STREAM: "<B",

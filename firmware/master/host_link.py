@@ -315,7 +315,7 @@ class HostLink:
                          0x3FFFFFFF, int(o.x * 1000.0), int(o.y * 1000.0), int(o.heading() * 1000.0),
                          int(w[0] * 100.0), int(w[1] * 100.0), int(link.speed[0] * 100.0),
                          int(link.speed[1] * 100.0), link.duty[0], link.duty[1], node.mode, node.fault,
-                         0 if g is None else g.i, 0 if g is None else len(g.legs))
+                         0 if g is None else g.i, 0 if g is None else len(g.legs), node.goals_done & 0xFF)
         self._write(c, tx.finish(H.POSE))
 
     def _send_stats(self, c):

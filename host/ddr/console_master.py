@@ -261,7 +261,7 @@ def _wait(s, args):
         if m.msg_id != H.POSE:
             return False
         if m.values[10] == RUNNING:
-            started[:] = started or [m.values[0]]
+            started[:] = started or [m.values[0], m.values[14]]  # its clock, and the goals reached so far
             return False
         return bool(started) and m.values[0] > started[0]
 
@@ -277,7 +277,9 @@ def _wait(s, args):
     f = end.fields()
     if f["mode"] != ARMED:
         raise ConsoleError("the goal ended in %s (%s)" % (mode_name(f["mode"]), fault_name(f["fault"])))
-    s.say("goal ended: ARMED at %s" % _where(f))  # (reached, or stopped by a STOP: POSE cannot tell which)
+    if f["goals_done"] == started[1]:  # the count goes up only when a goal is reached
+        raise ConsoleError("the goal was stopped before its end: ARMED at %s" % _where(f))
+    s.say("goal reached: ARMED at %s" % _where(f))
 
 
 def _stream_cmd(s, args):

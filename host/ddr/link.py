@@ -407,9 +407,12 @@ class RobotLink(SerialLink):
         if end is None:
             raise LinkError("the goal did not end within %g s" % timeout_s)
         f = end.fields()
-        if f["mode"] != 2:  # ARMED: done; anything else is a stop or a fault
+        if f["mode"] != 2:  # ARMED: done; anything else is a fault or an ESTOP
             raise LinkError("the goal ended in %s (%s)" % (protocol.MASTER_MODES[f["mode"]],
                                                             protocol.MASTER_FAULTS[f["fault"]]))
+        if f["goals_done"] == running.fields()["goals_done"]:  # (the count goes up only when a goal is reached)
+            raise LinkError("the goal was stopped before its end (at x %.3f m, y %.3f m)"
+                            % (f["x_mm"] * 1e-3, f["y_mm"] * 1e-3))
         return f
 
     def get_gains(self, side):

@@ -21,7 +21,7 @@ NAMES = {
     M.TELEMETRY: ("TELEMETRY",
                   "t_ms sp_l_crad_s sp_r_crad_s w_l_crad_s w_r_crad_s count_l count_r duty_l duty_r mode flags"),
     H.POSE: ("POSE", "t_ms x_mm y_mm theta_mrad sp_l_crad_s sp_r_crad_s w_l_crad_s w_r_crad_s duty_l duty_r "
-                     "mode fault leg legs"),
+                     "mode fault leg legs goals_done"),
     M.ACK: ("ACK", "acked_id acked_seq result"),
     M.ERROR: ("ERROR", "code detail count"),
     M.LINK_STATS: ("LINK_STATS", "frames crc_err cobs_err overflow bad_len unknown_id seq_gap uart_overrun"),

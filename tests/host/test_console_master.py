@@ -250,7 +250,7 @@ def test_a_path_runs_to_its_end_with_wait(bridge, tmp_path):
     assert replies(out, "path %s" % path) == ["PATH 3 points (path) checked and started: OK (wait follows it to its "
                                               "end)"]
     done = replies(out, "wait")
-    assert len(done) == 1 and done[0].startswith("goal ended: ARMED at x "), done
+    assert len(done) == 1 and done[0].startswith("goal reached: ARMED at x "), done
     x, y = (float(v) for v in done[0].split()[5:9:3])
     assert abs(x - 0.3) < 0.015 and abs(y - 0.2) < 0.015, done
     assert replies(out, "status")[0].startswith("mode ARMED fault none | no goal | we control")
@@ -275,8 +275,8 @@ def test_keyless_console_is_read_only_and_stops_a_robot_another_drives(bridge):
     assert replies(out, "stop") == ["STOP: goal dropped, holding zero speed"]
     assert second.startswith("mode ARMED fault none | no goal | another client controls")
     rc, out = script(driver, "wait\n")  # the driver's circle ended where the STOP found it, a lap short
-    assert rc == 0
-    assert replies(out, "wait")[0].startswith("goal ended: ARMED at x ")
+    assert rc == 1
+    assert replies(out, "wait")[0].startswith("error: the goal was stopped before its end: ARMED at x ")
 
 
 def test_goals_refused_while_idle_say_the_mode_and_bad_arguments_are_one_line(bridge):

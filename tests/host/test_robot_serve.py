@@ -57,6 +57,11 @@ def test_a_host_drives_the_served_robot_over_tcp_and_losing_it_stops_the_robot(s
         end = pose_when(link, lambda f: f["mode"] == mnode.ARMED, 20.0)
         assert abs(end["x_mm"] - 400) < 15 and abs(end["y_mm"] - 300) < 15, end
         assert link.latest[H.HOST_STATS].fields()["controlled"] == 1
+        link.follow([(0.4, 0.3), (0.1, 0.3)], "path")
+        pose_when(link, lambda f: f["mode"] == mnode.RUNNING, 5.0)
+        link.stop()  # stopped before its end: wait_done says so rather than "arrived"
+        with pytest.raises(LinkError, match="stopped before its end"):
+            link.wait_done(10.0)
         link.curve("circle", 0.5)
         pose_when(link, lambda f: f["mode"] == mnode.RUNNING and abs(f["w_l_crad_s"]) > 1000, 10.0)
     finally:

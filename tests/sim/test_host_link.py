@@ -163,6 +163,7 @@ def test_a_path_is_checked_before_it_moves_and_then_driven_to_its_end(robot):
     poses = c.of(H.POSE)
     last = poses[-1].fields()
     assert abs(last["x_mm"] - 700) < 20 and last["mode"] == mnode.ARMED
+    assert last["goals_done"] == 1 and poses[0].fields()["goals_done"] == 0  # reached, not stopped
     stats = c.of(H.HOST_STATS)[-1].fields()
     assert stats["clients"] == 1 and stats["controlled"] == 1 and stats["bad_mac"] == 0
 
@@ -236,10 +237,11 @@ def test_a_controller_that_leaves_while_its_arm_is_in_flight_leaves_it_disarmed(
 def test_the_last_controllers_leaving_does_not_disarm_the_next_one(robot):
     r, lst = robot
     a = start_circle(r, lst)
+    b = Client(r, lst)  # connected already (it takes 0.3 s): it acts as soon as a has gone
+    a.heartbeats(0.2)
     a.sock.close()
     r.run(0.05)  # lost, the wheels still turning
-    b = Client(r, lst)
-    assert r.node.mode == mnode.ARMED  # still braking: armed, nobody in control
+    assert r.node.mode == mnode.ARMED and not netrun.still(r)  # braking: armed, nobody in control
     assert b.ack(H.GOTO, (int(r.node.pose()[0] * 1000) + 300, int(r.node.pose()[1] * 1000), 0, 0)) == M.OK
     b.heartbeats(3.0)
     assert r.node.mode == mnode.ARMED and r.node.goals_done >= 1  # reached and still armed: b's robot
