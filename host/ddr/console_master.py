@@ -7,7 +7,7 @@ import time
 from common import host_messages as H
 from common import messages as M
 from ddr import console_slave as slave
-from ddr import protocol, waypoints, wire_text
+from ddr import protocol, telemetry_view, waypoints, wire_text
 from ddr.console import Command, CommandTable, ConsoleError, number
 from ddr.link import KEY_ENV, PATH_KINDS, LinkError, RobotLink
 
@@ -395,29 +395,9 @@ def _watch(s, args):
         raise ConsoleError("watch SECONDS: off a terminal it needs a duration")
     _stream(s, WATCH_HZ)
     link = s.require_link()
-    n = int(round(seconds * WATCH_HZ)) if seconds > 0 else -1
-    if not terminal:
-        last = link.latest.get(H.POSE)
-        while n:
-            s.sleep(1.0 / WATCH_HZ)
-            t_ms = last.values[0] if last is not None else -1
-            last = link.wait_for(lambda m: m.msg_id == H.POSE and m.values[0] > t_ms, 0.2, past=True) or last
-            s.say(("t %.2f s " % (last.values[0] / 1000.0) if last is not None else "") + status_line(link))
-            n -= 1
-        return
-    from rich.console import Console
-    from rich.live import Live
-
-    try:
-        with Live(_view(link), console=Console(file=s.out), refresh_per_second=WATCH_HZ, transient=False) as live:
-            while n:
-                s.sleep(1.0 / WATCH_HZ)
-                if s.lost():
-                    break
-                live.update(_view(link))
-                n -= 1
-    except KeyboardInterrupt:  # Ctrl-C ends the view, not the console
-        pass
+    telemetry_view.live(s, seconds, terminal, H.POSE, WATCH_HZ, 0.2,
+                        lambda last: ("t %.2f s " % (last.values[0] / 1000.0) if last is not None else "")
+                        + status_line(link), lambda: _view(link))
 
 
 # the slave's gains and configuration, relayed (the slave answers only while the robot is IDLE) ---------------------

@@ -72,28 +72,36 @@ def table(link):
 
 def watch(session, seconds, out_is_terminal):
     """Show the telemetry for `seconds` (0: until Ctrl-C): a live table on a terminal, else a line per refresh."""
-    n = int(round(seconds / REFRESH_S)) if seconds > 0 else -1
+    link = session.require_link()
+    live(session, seconds, out_is_terminal, M.TELEMETRY, 1.0 / REFRESH_S, 0.5, lambda last: plain_line(link, last),
+         lambda: table(link))
+
+
+def live(session, seconds, out_is_terminal, msg_id, hz, wait_s, line, view):
+    """A view refreshed `hz` times a second for `seconds` (0: until Ctrl-C; the slave's and the master's watch):
+    on a terminal rich's live view of view(); otherwise line(last) once a refresh, `last` the newest msg_id message
+    (a fresh one awaited up to wait_s)."""
+    n = int(round(seconds * hz)) if seconds > 0 else -1
     link = session.require_link()
     if not out_is_terminal:
-        last = link.latest.get(M.TELEMETRY)
+        last = link.latest.get(msg_id)
         while n:
-            session.sleep(REFRESH_S)
+            session.sleep(1.0 / hz)
             t_ms = last.values[0] if last is not None else -1
-            last = link.wait_for(lambda m: m.msg_id == M.TELEMETRY and m.values[0] > t_ms, 0.5, past=True) or last
-            session.say(plain_line(link, last))
+            last = link.wait_for(lambda m: m.msg_id == msg_id and m.values[0] > t_ms, wait_s, past=True) or last
+            session.say(line(last))
             n -= 1
         return
     from rich.console import Console
     from rich.live import Live
 
     try:
-        with Live(table(link), console=Console(file=session.out), refresh_per_second=1.0 / REFRESH_S,
-                  transient=False) as live:
+        with Live(view(), console=Console(file=session.out), refresh_per_second=hz, transient=False) as shown:
             while n:
-                session.sleep(REFRESH_S)
+                session.sleep(1.0 / hz)
                 if session.lost():
                     break
-                live.update(table(link))
+                shown.update(view())
                 n -= 1
     except KeyboardInterrupt:  # Ctrl-C ends the view, not the console
         pass
