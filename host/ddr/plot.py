@@ -43,17 +43,26 @@ def velocity_comparison(runs, path, title, duty_limit=1023):
     ax_w.set_ylabel("wheel speed, rad/s")
     ax_w.legend(fontsize=7)
     ax_w.grid(alpha=0.3)
-    for sign in (1, -1):
-        ax_u.axhline(sign * duty_limit, color="grey", ls="-.", lw=0.8,
-                     label="\u00b1%d limit" % duty_limit if sign > 0 else None)
-    ax_u.set_ylabel("duty, counts of \u00b1%d" % duty_limit)
-    ax_u.set_xlabel("time, s")
-    ax_u.legend(fontsize=7)
-    ax_u.grid(alpha=0.3)
+    _duty_axis(ax_u, duty_limit, 7)
     ax_w.set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _limit_lines(ax, duty_limit):
+    for sign in (1, -1):
+        ax.axhline(sign * duty_limit, color="grey", ls="-.", lw=0.8,
+                   label="\u00b1%d limit" % duty_limit if sign > 0 else None)
+
+
+def _duty_axis(ax, duty_limit, fontsize):
+    """A duty axis as every plot draws it: the +-limit lines, the unit, time, legend and grid."""
+    _limit_lines(ax, duty_limit)
+    ax.set_ylabel("duty, counts of \u00b1%d" % duty_limit)
+    ax.set_xlabel("time, s")
+    ax.legend(fontsize=fontsize)
+    ax.grid(alpha=0.3)
 
 
 def sysid_report(result, path, simulate):
@@ -119,13 +128,7 @@ def tune_report(sides, path, title, duty_limit=1023):
         ax_w.set_ylabel("wheel speed, rad/s")
         ax_w.legend(fontsize=8)
         ax_w.grid(alpha=0.3)
-        for sign in (1, -1):
-            ax_u.axhline(sign * duty_limit, color="grey", ls="-.", lw=0.8,
-                         label="\u00b1%d limit" % duty_limit if sign > 0 else None)
-        ax_u.set_ylabel("duty, counts of \u00b1%d" % duty_limit)
-        ax_u.set_xlabel("time, s")
-        ax_u.legend(fontsize=8)
-        ax_u.grid(alpha=0.3)
+        _duty_axis(ax_u, duty_limit, 8)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -213,9 +216,7 @@ def tracking_comparison(runs, path, title, duty_limit=1023):
             duty = np.asarray(trace["duty_" + side])
             saturated |= np.abs(duty) >= duty_limit
             ax_u.plot(tt, duty, "-", color=c, lw=1, label="%s duty" % name)
-        for sign in (1, -1):
-            ax_u.axhline(sign * duty_limit, color="grey", ls="-.", lw=0.8,
-                         label="\u00b1%d limit" % duty_limit if sign > 0 else None)
+        _limit_lines(ax_u, duty_limit)
         spans = _saturated_spans(tt, saturated)
         if spans:
             ax_u.broken_barh(spans, (0, 1), transform=ax_u.get_xaxis_transform(), color="tab:orange", alpha=0.2,
