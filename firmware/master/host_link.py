@@ -80,7 +80,7 @@ class HostLink:
     def __init__(self, node, listener, key_pad, urandom, timeout_ms=500, collect=None):
         """listener: a non-blocking listening socket (ready(): somebody waits; accept() as a socket's); key_pad:
         auth.pads(key) or None (no key: the link is read-only); urandom(n): n random bytes (the nonces);
-        collect(): called after a poll that checked a MAC (the board collects its garbage there)."""
+        collect(): called after a read that handled frames (the board collects their garbage there)."""
         self.collect = collect
         self.node = node
         self.clock = node.clock

@@ -134,15 +134,12 @@ class SlaveLink:
         elif msg_id == M.HEARTBEAT:
             self.mode = body[8]
             self.last_err = body[10]
-        elif msg_id == M.GAINS:
-            self.gains = M.unpack(msg_id, body)
-            if self._req_id == M.GET_GAINS:
-                self._req_id = 0
-                self.req_state = ACKED
-                self.req_result = M.OK
-        elif msg_id == M.CONFIG:
-            self.config = M.unpack(msg_id, body)
-            if self._req_id == M.GET_CONFIG:
+        elif msg_id == M.GAINS or msg_id == M.CONFIG:  # the answer to a read: it stands for the ACK
+            if msg_id == M.GAINS:
+                self.gains = M.unpack(msg_id, body)
+            else:
+                self.config = M.unpack(msg_id, body)
+            if self._req_id == msg_id - 1:  # GET_GAINS, GET_CONFIG: each the id just below its answer's
                 self._req_id = 0
                 self.req_state = ACKED
                 self.req_result = M.OK

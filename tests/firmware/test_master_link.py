@@ -186,3 +186,8 @@ def test_speed_and_heartbeat_frames():
     lk.send_heartbeat((1 << 30) + 7, 3, 2, 0)  # uptime masked to 30 bits
     assert [(i, v) for i, s, f, v in wire.sent] == [(M.SET_SPEED, (1500, -1500, 100)), (M.HEARTBEAT, (7, 3, 2, 0))]
     assert wire.sent[1][1] == (wire.sent[0][1] + 1) & 0xFF
+
+
+def test_each_read_request_is_the_id_just_below_its_answer():
+    # SlaveLink takes a GAINS or CONFIG as the answer to the GET_* in flight by this (master/slave_link.py)
+    assert (M.GET_GAINS, M.GET_CONFIG) == (M.GAINS - 1, M.CONFIG - 1)
