@@ -8,9 +8,6 @@ from common import messages as M
 from ddr import benchmotor, experiments, logger, sysid
 from ddr.cli import main
 from ddr.errors import DdrError
-from ddr.link import SerialLink
-from sim.endpoint import PtyEndpoint
-from sim.slave_sim import SlaveSim
 
 from test_logger import HEADER_ROW, FillsUp, data_rows, unplug
 
@@ -64,14 +61,8 @@ def test_commands_are_renewed_inside_the_ttl_and_at_every_level_change():
 # over a real pty ----------------------------------------------------------------------------------------------------
 
 @pytest.fixture
-def robot(tmp_path):
-    ep = PtyEndpoint(SlaveSim(link=True, store_path=str(tmp_path / "slave.json")))
-    path = ep.start()
-    link = SerialLink(path, ack_timeout_s=2.0, retries=1)
-    yield ep, link, path
-    link.close()
-    if not getattr(ep, "unplugged", False):
-        ep.close()
+def robot(pty_slave):
+    return pty_slave()
 
 
 class StepPace:

@@ -16,13 +16,8 @@ from sim.slave_sim import SlaveSim
 
 
 @pytest.fixture
-def robot(tmp_path):
-    ep = PtyEndpoint(SlaveSim(link=True, store_path=str(tmp_path / "slave.json")))
-    path = ep.start()
-    link = SerialLink(path, ack_timeout_s=2.0, retries=1)
-    yield ep, link, path
-    link.close()
-    ep.close()
+def robot(pty_slave):
+    return pty_slave()
 
 
 def tune_file(path, l_gains, r_gains, e4=True):

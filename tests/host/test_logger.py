@@ -66,14 +66,8 @@ def test_duration_is_counted_in_telemetry_time():
 # over a real pty ----------------------------------------------------------------------------------------------------
 
 @pytest.fixture
-def robot(tmp_path):
-    ep = PtyEndpoint(SlaveSim(link=True, store_path=str(tmp_path / "slave.json"), noise_rad_s=0.0))
-    path = ep.start()
-    link = SerialLink(path, ack_timeout_s=2.0, retries=1)
-    yield ep, link, path
-    link.close()
-    if not getattr(ep, "unplugged", False):
-        ep.close()
+def robot(pty_slave):
+    return pty_slave(noise_rad_s=0.0)
 
 
 def unplug(ep):

@@ -4,6 +4,7 @@ import json
 import pytest
 
 from ddr.cli import main
+from test_rough_edges import one_line_error
 
 
 def usage_error(capsys, argv, words):
@@ -25,13 +26,6 @@ def test_baud_outside_the_serial_range_is_refused_by_the_parser(capsys, command,
 SLOW = {"order": 1, "K": 0.011, "tau_s": 0.1, "deadzone_duty": 82.0, "omega_max_rad_s": 10.0, "fit_percent": 99}
 
 
-def one_line_error(capsys, argv, words, code=2):
-    assert main(argv) == code
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("ddr: error:") and "\n" not in err, err
-    for w in words if isinstance(words, tuple) else (words,):
-        assert w in err, err
-    return err
 
 
 @pytest.fixture
