@@ -51,21 +51,17 @@ def hmac_key(key, msg):
 
 
 class Verifier:
-    """One connection's side: its nonce, the last counter accepted, and counters of what was refused."""
+    """One connection's side: its nonce and the last counter accepted (the caller counts the refusals)."""
 
     def __init__(self, pad, nonce):
         self.pad = pad  # pads(key), or None: no key on this board
         self.nonce = nonce
         self.last = 0  # the client's counters start at 1
-        self.bad_mac = 0
-        self.stale = 0
-        self.no_key = 0
 
     def check(self, body, size):
         """body: the frame's body (ver_flags first) with the trailer after its `size` payload bytes. Returns OK
-        and takes the counter, or the reason (counted); a refusal changes no replay state."""
+        and takes the counter, or the reason; a refusal changes no replay state."""
         if self.pad is None:
-            self.no_key += 1
             return NO_KEY
         at = 4 + size
         counter = body[at] | (body[at + 1] << 8) | (body[at + 2] << 16) | (body[at + 3] << 24)
@@ -74,10 +70,8 @@ class Verifier:
         for i in range(MAC_LEN):  # every byte compared, whatever the first difference: no timing hint
             diff |= mac[i] ^ body[at + 4 + i]
         if diff:
-            self.bad_mac += 1
             return BAD_MAC
         if counter <= self.last:
-            self.stale += 1
             return STALE
         self.last = counter
         return OK
