@@ -35,7 +35,7 @@ _STATS_MS = const(1000)  # HOST_STATS to every streaming client
 _STILL_RAD_S = 0.5  # after losing its controller the slave is disarmed once both wheels are below this
 _IDLE_MS = const(5000)  # a client that is not in control and sends no valid frame this long is closed (RobotLink
 # sends a heartbeat every second); a full house also closes its longest-silent such client for a newcomer
-_STRIKES = const(10)  # frames refused (or rejected by the parser) in one second that close a client's connection
+_STRIKES = const(5)  # frames refused (or rejected by the parser) in one second that close a client's connection
 _OBSERVER_HZ = const(10)  # the most a client not in control may stream: the rest is kept for the controller
 # kinds of PATH_BEGIN
 _POINTS_STOP = const(0)
@@ -67,6 +67,7 @@ class _Client:
         self.strikes = 0  # refusals and parser rejections this second
         self.rejected = 0  # the parser's count when strikes were last taken
         self.hellos = 0  # HELLOs asked for: one answered
+        self.muted = False  # a frame of this read was refused: the rest of the read is dropped unanswered
         self.last_id = -1
         self.last_seq = -1
         self.last_result = -1
@@ -149,6 +150,7 @@ class HostLink:
                 c.closed = True
                 continue
             handled = self.handled
+            c.muted = False
             c.parser.feed(buf, n)
             bad = c.parser.rejected() - c.rejected
             if bad:
@@ -332,6 +334,9 @@ class HostLink:
     def _frame(self, c, msg_id, seq, flags, body, n):
         ack = flags & frame.FLAG_ACK_REQ
         self.handled += 1
+        if c.muted:  # after a refusal in the same read: not handled, not answered (a flood costs one answer a read)
+            c.strikes += 1
+            return
         c.last_rx_ms = self.clock.ticks_ms()
         if seq == c.last_seq and msg_id == c.last_id:  # a link duplicate: answered as before, not applied again
             if ack and c.last_result >= 0:
@@ -346,6 +351,7 @@ class HostLink:
                 self.frames += 1
             else:
                 c.strikes += 1
+                c.muted = True
                 if result == H.AUTH or result == H.BUSY:
                     self.refused += 1
             if ack:
