@@ -6,6 +6,7 @@ import signal
 import tempfile
 import time
 
+from ddr import outputs
 from ddr.errors import DdrError
 
 ROBOT_PORT = 2323  # as on the board (master.json's host_port)
@@ -16,25 +17,14 @@ def _check(args):
         raise DdrError("--tcp %d: a TCP port is 0 to 65535" % args.tcp)
     if args.speed > 100:
         raise DdrError("--speed %g: at most 100 (the simulator runs the robot about 20x real time)" % args.speed)
-    _check_store(args.store)
     _check_settings(args.store)
-    if getattr(args, "oled", None):
+    oled = getattr(args, "oled", None)
+    if oled:
         if not args.robot:
             raise DdrError("--oled is the robot's display (ddr sim serve --robot --oled PAGE.png)")
-        if not args.oled.lower().endswith(".png"):
-            raise DdrError("--oled %s: the page is written as a PNG (a .png file)" % args.oled)
-        _check_store(args.oled)  # (its folder must exist and be writable)
-
-
-def _check_store(path):
-    """A file to be written: its folder must exist and be writable."""
-    if path is None:
-        return
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise DdrError("%s: no folder %s (nothing could be written there)" % (path, folder))
-    if not os.access(folder, os.W_OK):
-        raise DdrError("%s: folder %s is not writable" % (path, folder))
+        if not oled.lower().endswith(".png"):
+            raise DdrError("--oled %s: the page is written as a PNG (a .png file)" % oled)
+    outputs.check(files=[("--store", args.store), ("--oled", oled)])  # (folders that exist and take files)
 
 
 def _check_settings(path):
