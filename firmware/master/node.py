@@ -155,12 +155,13 @@ class MasterNode:
             if clock.ticks_diff(self._next, clock.ticks_us()) <= 0:
                 self._tick()
                 return True
-            if self.link.receive():
-                return False
+            busy = self.link.receive()
             slack = clock.ticks_diff(self._next, clock.ticks_us())
-            if self.host is not None and self.host.poll(slack >= _HOST_US):  # (it reads only every few ms)
+            # the host link is asked even in a pass that read the slave: while the robot drives such passes may be
+            # all there is between ticks, and its sockets must still be read at least every 100 ms (host_link.py)
+            if self.host is not None and self.host.poll(not busy and slack >= _HOST_US):
                 return False
-            if self.oled is not None and slack >= _OLED_US:
+            if not busy and self.oled is not None and slack >= _OLED_US:
                 self.oled_unit = self.oled.step(self)
             return False
         except Exception:

@@ -538,8 +538,9 @@ def master_paths(out, detail):
         m = packed(lambda: Master(mnode, paths, follow, controller))
         streams = packed(master_streams) if first else None
         m.arm(packed(Peer))
-        gc.collect()
         node = m.node
+        with_host_link(node)  # as the board runs with Wi-Fi: its tick and passes look at the host link
+        gc.collect()
         if first:
             link = node.link
             out["master_tx_SET_SPEED"] = call_cost(link.send_speed, (2000, -2000, node.cfg["ttl_ms"]))
@@ -549,6 +550,7 @@ def master_paths(out, detail):
             m.place(0.0, 0.0, 0.0, 0)
             out["master_tick_idle"] = m.tick_cost("the ARMED tick")
             host_paths(out, node)
+            node.oled = status_page()  # idle passes look at the display too (its units are timed apart)
 
             def passes(n, _):
                 for _ in range(n):
@@ -557,6 +559,7 @@ def master_paths(out, detail):
             node._next = time.ticks_add(time.ticks_us(), 1 << 28)  # the next tick far away: idle passes
             t0 = node.ticks
             out["master_pass_idle"] = best(passes, 5000)
+            node.oled = None
             if node.ticks != t0:
                 raise RuntimeError("master calibration: an idle pass ran the tick")
         per = []
@@ -630,6 +633,25 @@ def signed(pad, nonce, msg_id, values, seq, counter):
     return bytes(out[:w])
 
 
+def with_host_link(node):
+    """node.host: a HostLink with one client connected (streaming nothing), as on a board with Wi-Fi."""
+    from common import auth
+    from master.host_link import HostLink
+
+    host = HostLink(node, _Listener(), auth.pads(bytes(range(32))), lambda n: bytes(n), 500)
+    host._accept()
+    node.host = host
+    return host
+
+
+def status_page():
+    """The OLED page on the display stand-in, as board.oled() builds it (a QuietI2c bus: nothing kept)."""
+    from master import oled
+    from sim import oled_display as D
+
+    return oled.build(D.SimDisplay, D.QuietI2c())
+
+
 def host_paths(out, node):
     """The host link's paths (master_host_*) on an ARMED node: a socket read that finds nothing, an HMAC check, a
     frame handled (its bytes and its dispatch, no HMAC), a frame sent (POSE), and a goal planned (GOTO 1 m)."""
@@ -638,6 +660,7 @@ def host_paths(out, node):
 
     pad = auth.pads(bytes(range(32)))
     host = HostLink(node, _Listener(), pad, lambda n: bytes(n), 500)
+    attached = node.host
     node.host = None  # timed by hand, not through the node's passes
     host._accept()
     c = host.conns[0]
@@ -693,6 +716,7 @@ def host_paths(out, node):
     out["master_host_plan"] = best(plans, 50)
     if sock.wrote < 1000:
         raise RuntimeError("master calibration: the host link sent nothing")
+    node.host = attached
 
 
 class _OledNode:
