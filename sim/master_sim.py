@@ -40,7 +40,7 @@ class MasterSim:
             # nonces from os.urandom, as on the board: seeded ones would repeat from run to run, and a session
             # recorded on one run would replay on the next
             self.host = HostLink(self.node, listener, None if key is None else auth.pads(key), os.urandom,
-                                 self.node.cfg["host_timeout_ms"])
+                                 self.node.cfg["host_timeout_ms"], None)
             self.node.host = self.host
         self.i2c = None
         if oled:

@@ -23,6 +23,7 @@ import subprocess
 from collections import Counter
 
 from common import messages as M
+from ddr import protocol
 from test_micropython import ROOT, tool
 
 MAIN = str(ROOT / "firmware/slave/main.py")
@@ -44,7 +45,7 @@ def known(mode, after, tx):
     if after == "FAILSAFE" and mode != after:
         return "enter FAILSAFE"
     return None
-NAMES = {name: i for i, name in enumerate(M.MODE_NAMES)}
+NAMES = {name: i for i, name in enumerate(protocol.SLAVE_MODES)}
 
 
 def board_run(tmp_path, what):

@@ -131,7 +131,7 @@ WIFI_OLED_BOUND = 33 * 1024
 
 def test_the_whole_master_with_a_path_goal_loads_runs_and_stays_under_its_bound(figures):
     fig = figures
-    assert fig["modules"] == 18 and fig["path_n"] == MAX_POINTS and fig["ticks"] >= 250, fig
+    assert fig["modules"] == 19 and fig["path_n"] == MAX_POINTS and fig["ticks"] >= 250, fig
     assert fig["image_heap"] > 0 and fig["helper"] > 0
     assert fig["used_modules"] < fig["used_node"] < fig["used_built"] <= fig["used_peak"], fig
     assert fig["board_bytes"] <= WIFI_OLED_BOUND, fig
@@ -144,7 +144,7 @@ def test_the_whole_master_with_wifi_and_the_oled_uses_at_most_18_kb_at_board_sca
 
 
 def test_the_master_without_wifi_or_display_uses_at_most_18_kb_at_board_scale(wired):
-    assert wired["modules"] == 14 and wired["path_n"] == MAX_POINTS and wired["ticks"] >= 250, wired
+    assert wired["modules"] == 15 and wired["path_n"] == MAX_POINTS and wired["ticks"] >= 250, wired
     assert wired["board_bytes"] <= romfs.BUDGET, wired
     assert (wired["used_path"] - wired["float_bytes_path"]) / romfs.UNIX_PER_BOARD <= romfs.BUDGET, wired
 
@@ -158,9 +158,9 @@ def test_the_slave_link_paths_do_not_allocate():
     assert "heap_master alloc: ok" in out and "heap_master passes: ok" in out, out[-3000:]
     maps = tables(out)
     assert len(maps) == 2 + 2 * 3, len(maps)
-    # SlaveLink.receive of a TELEMETRY frame: its four speeds become floats, the only blocks it may leave
+    # SlaveLink.receive of a TELEMETRY frame: its two measured speeds become floats, the only blocks it may leave
     made = changes(maps[0], maps[1])
-    assert made == {(".", "F"): 4}, made
+    assert made == {(".", "F"): 2}, made
     # whole main-loop passes in IDLE, ARMED and RUNNING (the position loop on a 250-vertex circle): floats only,
     # which the ESP8266 keeps inside the object
     windows = re.findall(r"heap_master window (\w+): passes=(\d+) ticks=(\d+) allocating=(\d+)", out)

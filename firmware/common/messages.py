@@ -57,7 +57,7 @@ ARMED = 1
 BENCH = 2
 FAILSAFE = 3
 ESTOPPED = 4
-MODE_NAMES = ("DISARMED", "ARMED", "BENCH", "FAILSAFE", "ESTOP")
+# (their names are the host's: ddr.protocol.SLAVE_MODES)
 
 # status / telemetry flag bits
 FLAG_CONFIG_DEFAULTS = 0x01  # the stored configuration was missing or corrupt: running on defaults

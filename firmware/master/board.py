@@ -26,6 +26,7 @@ _RETRY_MS = const(1000)  # after a failure, with nothing sent meanwhile, the nod
 _SETTINGS = "master.json"  # on the board's filesystem, beside main.py
 _WIFI = "wifi.json"  # {"ssid": ..., "password": ...}: the network the host link joins (none: no Wi-Fi)
 _KEY = "host.key"  # the link key, 64 hex digits (none: the host link is read-only)
+_IPPROTO_TCP = const(6)  # (lwIP's IP_PROTO_TCP, as Linux's)
 _GC_FREE = const(6144)  # bytes of free heap below which the host link's garbage is collected
 # the OLED page (about 2.5 KB with its framebuffer, docs/oled.md) only if this much is free once the node and the
 # host link are built: a 100-vertex path takes about 2.7 KB more, and the host link's garbage needs room
@@ -84,7 +85,7 @@ def wifi():
     try:
         port = config.merged(store.load(_SETTINGS))["host_port"]
     except Exception:  # (start() falls back to the defaults too)
-        port = config.DEFAULTS["host_port"]
+        port = config.defaults()["host_port"]
     network.WLAN(network.AP_IF).active(False)
     sta = network.WLAN(network.STA_IF)
     sta.active(True)
@@ -108,14 +109,21 @@ def wifi():
 
 class _Listener:
     """The listening socket as the host link asks it: ready() (select.poll's ipoll reuses its tuple: no heap, where
-    an accept() with nobody waiting would raise, and an exception takes heap), accept()."""
+    an accept() with nobody waiting would raise, and an exception takes heap), accept(): each connection with
+    TCP_NODELAY, so that every frame leaves at once (with Nagle's algorithm a frame waits in lwIP until the host
+    has acknowledged the one before it, up to its delayed-ACK time: ACKs and the POSE stream would come late and in
+    bursts)."""
 
     def __init__(self, sock):
         import select
+        import socket
 
         self.sock = sock
         self._poll = select.poll()
         self._poll.register(sock, select.POLLIN)
+        # (lwIP's TF_NODELAY; the unix port's socket module, which the board tests run on, has no such constant:
+        # Linux's is 1)
+        self._nodelay = getattr(socket, "TCP_NODELAY", 1)
 
     def ready(self):
         for _ in self._poll.ipoll(0):
@@ -123,7 +131,9 @@ class _Listener:
         return False
 
     def accept(self):
-        return self.sock.accept()
+        got = self.sock.accept()
+        got[0].setsockopt(_IPPROTO_TCP, self._nodelay, 1)
+        return got
 
 
 def _collect():
@@ -133,7 +143,7 @@ def _collect():
         gc.collect()
 
 
-def start(uart, net=None):
+def start(uart, net):
     """The node on this board's UART and clock, with the settings of master.json, and the host link on `net`
     (wifi()'s). Its modules are imported here, after the REPL has let go of UART0: importing them is the slow part
     of the boot. Settings the node cannot be built on (store.load refuses what config.merged refuses) mean the
@@ -163,7 +173,7 @@ def start(uart, net=None):
     return node
 
 
-def serve(node, passes=None):
+def serve(node, passes):
     """The main loop: node.poll() as often as the CPU allows, forever (passes None) or `passes` times (tests)."""
     if passes is None:
         while True:
@@ -192,6 +202,6 @@ def run():
             if not tried:
                 tried = True
                 net = wifi()
-            serve(start(uart, net))
+            serve(start(uart, net), None)
         except (Exception, KeyboardInterrupt):
             time.sleep_ms(_RETRY_MS)

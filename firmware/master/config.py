@@ -10,33 +10,38 @@
 # the loop lags). The gains and lags were chosen by a grid search on the point, zig-zag and lemniscate runs;
 # docs/tracking.md has the search and the numbers.
 
-DEFAULTS = {
-    "wheel_radius_l_m": 0.035,
-    "wheel_radius_r_m": 0.035,
-    "wheel_separation_m": 0.20,
-    "encoder_lines": 390,  # lines per channel: counts per wheel turn = lines x the slave's decode mode
-    "w_max_rad_s": 40.0,  # wheel-speed bound for every command
-    "wheel_accel_rad_s2": 500.0,  # speed profiles' acceleration budget, per wheel
-    "wheel_decel_rad_s2": 450.0,  # and their braking budget (reversed duty brakes harder: 920 rad/s^2 from 40 rad/s)
-    "loop_hz": 50,  # position loop and SET_SPEED rate
-    "ttl_ms": 100,  # each SET_SPEED holds this long: a master that stops sending stops the robot within it
-    "latency_s": 0.035,  # telemetry age + the tick + the wheel loop's response: controllers act on the pose predicted this far ahead
-    "controller": "pursuit",  # p, pd, pursuit or kanayama (master/follow.py)
-    "lookahead_m": 0.08,  # carrot / look-ahead distance at rest
-    "lookahead_time_s": 0.08,  # look-ahead grows by speed x this
-    "kp_heading": 10.0,  # p / pd: rad/s per rad of bearing error
-    "kd_heading": 0.2,  # pd: rad/s per rad/s
-    "kx": 10.0,  # kanayama: 1/s
-    "ky": 64.0,  # kanayama: 1/m^2 (critically damped with kth: ky = kth^2 / 4)
-    "kth": 16.0,  # kanayama: 1/m
-    "lag_s": 0.02,  # s: the wheel loop's lag, led by a feed-forward of the reference's acceleration
-    "k_along": 10.0,  # 1/s: speed per metre the robot is behind its along-track reference
-    "k_turn": 12.0,  # 1/s: turn rate per rad of heading error near the end of a turn
-    "tol_m": 0.005,  # a stopping end is reached within this (and below 2 cm/s)
-    "corner_radius_m": 0.05,  # corners driven through are rounded by arcs of this radius
-    "host_port": 2323,  # the host link's TCP port (Wi-Fi)
-    "host_timeout_ms": 500,  # the controlling client is lost after this long without an authenticated frame
-}
+
+def defaults():
+    """The settings a master runs on without master.json, as a new dict: made when asked (the dict literal's
+    bytecode stays in flash), so that the node's settings are the only such dict in RAM."""
+    return {
+        "wheel_radius_l_m": 0.035,
+        "wheel_radius_r_m": 0.035,
+        "wheel_separation_m": 0.20,
+        "encoder_lines": 390,  # lines per channel: counts per wheel turn = lines x the slave's decode mode
+        "w_max_rad_s": 40.0,  # wheel-speed bound for every command
+        "wheel_accel_rad_s2": 500.0,  # speed profiles' acceleration budget, per wheel
+        "wheel_decel_rad_s2": 450.0,  # and their braking budget (reversed duty brakes harder: 920 rad/s^2 from 40 rad/s)
+        "loop_hz": 50,  # position loop and SET_SPEED rate
+        "ttl_ms": 100,  # each SET_SPEED holds this long: a master that stops sending stops the robot within it
+        "latency_s": 0.035,  # telemetry age + the tick + the wheel loop's response: controllers act on the pose predicted this far ahead
+        "controller": "pursuit",  # p, pd, pursuit or kanayama (master/follow.py)
+        "lookahead_m": 0.08,  # carrot / look-ahead distance at rest
+        "lookahead_time_s": 0.08,  # look-ahead grows by speed x this
+        "kp_heading": 10.0,  # p / pd: rad/s per rad of bearing error
+        "kd_heading": 0.2,  # pd: rad/s per rad/s
+        "kx": 10.0,  # kanayama: 1/s
+        "ky": 64.0,  # kanayama: 1/m^2 (critically damped with kth: ky = kth^2 / 4)
+        "kth": 16.0,  # kanayama: 1/m
+        "lag_s": 0.02,  # s: the wheel loop's lag, led by a feed-forward of the reference's acceleration
+        "k_along": 10.0,  # 1/s: speed per metre the robot is behind its along-track reference
+        "k_turn": 12.0,  # 1/s: turn rate per rad of heading error near the end of a turn
+        "tol_m": 0.005,  # a stopping end is reached within this (and below 2 cm/s)
+        "corner_radius_m": 0.05,  # corners driven through are rounded by arcs of this radius
+        "host_port": 2323,  # the host link's TCP port (Wi-Fi)
+        "host_timeout_ms": 500,  # the controlling client is lost after this long without an authenticated frame
+    }
+
 
 _INTEGERS = ("encoder_lines", "loop_hz", "ttl_ms", "host_port", "host_timeout_ms")
 
@@ -53,12 +58,10 @@ def _check(cfg, key, lo, hi):
 
 def merged(overrides):
     """Defaults updated with `overrides`, checked; raises ValueError naming the bad key."""
-    cfg = {}  # type: dict
-    for key in DEFAULTS:
-        cfg[key] = DEFAULTS[key]
+    cfg = defaults()
     if overrides:
         for key in overrides:
-            if key not in DEFAULTS:
+            if key not in cfg:
                 raise ValueError("unknown master setting " + key)
             cfg[key] = overrides[key]
     # each bound is a call, not a table: the calls stay in flash with the bytecode, a table would take RAM

@@ -25,7 +25,7 @@ _SEARCH = const(4)  # segments searched ahead for the nearest point each tick: t
 class DriveLeg:
     """Follow `path` (a profiled paths.Path) from its first vertex to its last; stop there if `stop`."""
 
-    def __init__(self, path, reverse=False, stop=True):
+    def __init__(self, path, reverse, stop):
         self.path = path
         self.reverse = reverse
         self.stop = stop

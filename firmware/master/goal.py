@@ -101,11 +101,11 @@ class Planner:
         self.accel_lin = min(geometry.r_l, geometry.r_r) * decel  # wheel rad/s^2 -> m/s^2: the profiles brake with it
         self.corner_radius = corner_radius
 
-    def _drive(self, path, reverse=False, stop=True):
+    def _drive(self, path, reverse, stop):
         path.profile(self.g, self.w_max, self.accel_lin, 1e9, 0.0 if stop else 1e9)
         return DriveLeg(path, reverse, stop)
 
-    def _to_point(self, legs, x0, y0, th0, x, y, allow_reverse=True):
+    def _to_point(self, legs, x0, y0, th0, x, y, allow_reverse):
         """Legs from (x0, y0) heading th0 to (x, y); returns the heading the robot arrives with."""
         d = paths.dist(x - x0, y - y0)
         if d < 0.002:
@@ -115,22 +115,22 @@ class Planner:
         face = wrap(bearing + math.pi) if reverse else bearing
         if abs(wrap(face - th0)) > 0.03:  # aligned
             legs.append(TurnLeg(face, HANDOVER_RAD))
-        legs.append(self._drive(paths.Path([x0, x], [y0, y]), reverse))
+        legs.append(self._drive(paths.Path([x0, x], [y0, y], None), reverse, True))
         return face
 
-    def point(self, pose, x, y, heading=None):
+    def point(self, pose, x, y, heading):
         _check_xy(x, y)
         if heading is not None and not math.isfinite(heading):
             raise ValueError("a final heading must be finite")
         legs = []  # type: list
-        th = self._to_point(legs, pose[0], pose[1], pose[2], x, y)
+        th = self._to_point(legs, pose[0], pose[1], pose[2], x, y, True)
         if heading is not None and (abs(wrap(heading - th)) > 0.5 * FINAL_TOL_RAD or not legs):
             legs.append(TurnLeg(wrap(heading), FINAL_TOL_RAD))
         if not legs:
             raise ValueError("the robot is already at that point")
         return Goal("point", legs)
 
-    def points(self, pose, xs, ys, stop=True):
+    def points(self, pose, xs, ys, stop):
         """Through every point in order: stopping at each (turn, drive) or passing through (one rounded path)."""
         if len(xs) < 1 or len(xs) != len(ys):
             raise ValueError("a points goal needs at least one point")
@@ -140,7 +140,7 @@ class Planner:
         if stop:
             x0, y0, th = pose
             for x, y in zip(xs, ys):
-                th = self._to_point(legs, x0, y0, th, x, y, allow_reverse=False)
+                th = self._to_point(legs, x0, y0, th, x, y, False)
                 x0, y0 = x, y
             if not legs:
                 raise ValueError("the robot is already at every point")
@@ -153,9 +153,9 @@ class Planner:
                 py.append(y)
         if len(px) < 2:
             raise ValueError("the robot is already at every point")
-        return self.path(pose, px, py, kind="points", corners="round")
+        return self.path(pose, px, py, None, "points", "round")
 
-    def path(self, pose, xs, ys, speeds=None, kind="path", corners="stop"):
+    def path(self, pose, xs, ys, speeds, kind, corners):
         """A polyline from xs, ys (its first vertex is where the robot starts it; speeds: per-vertex limits, m/s, or
         None). corners: "stop" to stop and turn at every corner sharper than 30 degrees, "round" to round the
         corners by corner_radius and drive through them (a polyline with speeds is driven through its vertices as
@@ -170,7 +170,7 @@ class Planner:
         legs = []  # type: list
         x0, y0, th0 = pose
         if paths.dist(xs[0] - x0, ys[0] - y0) > 0.01:
-            th0 = self._to_point(legs, x0, y0, th0, xs[0], ys[0], allow_reverse=False)
+            th0 = self._to_point(legs, x0, y0, th0, xs[0], ys[0], False)
         limit = 0.5236 if corners == "stop" else 2.618  # 30 or 150 degrees
         pieces = []
         start = 0
@@ -188,11 +188,11 @@ class Planner:
             elif corners == "round":
                 p = paths.rounded(px, py, self.corner_radius)
             else:
-                p = paths.Path(px, py)
+                p = paths.Path(px, py, None)
             h = p.heading(0)
             if abs(wrap(h - th0)) > 0.03:  # aligned
                 legs.append(TurnLeg(h, HANDOVER_RAD))
-            legs.append(self._drive(p))
+            legs.append(self._drive(p, False, True))
             th0 = p.heading(p.n - 2)
         return Goal(kind, legs)
 
@@ -202,5 +202,5 @@ class Planner:
         h = path.heading(0)
         if abs(wrap(h - pose[2])) > 0.03:  # aligned
             legs.append(TurnLeg(h, HANDOVER_RAD))
-        legs.append(self._drive(path))
+        legs.append(self._drive(path, False, True))
         return Goal(kind, legs)

@@ -78,7 +78,7 @@ class _Client:
 
 
 class HostLink:
-    def __init__(self, node, listener, key_pad, urandom, timeout_ms=500, collect=None):
+    def __init__(self, node, listener, key_pad, urandom, timeout_ms, collect):
         """listener: a non-blocking listening socket (ready(): somebody waits; accept() as a socket's); key_pad:
         auth.pads(key) or None (no key: the link is read-only); urandom(n): n random bytes (the nonces);
         collect(): called after a read that handled frames (the board collects their garbage there)."""
@@ -124,7 +124,7 @@ class HostLink:
 
     # the main loop's calls ------------------------------------------------------------------------------------
 
-    def poll(self, roomy=True):
+    def poll(self, roomy):
         """Between ticks: new connections now and then, and what the clients sent. Returns True if it did work.
         roomy: the next tick is far enough away; if not, the sockets are read only when they have waited
         _STARVE_MS (the tick is then late by a frame's handling: a busy loop must not starve its controller)."""

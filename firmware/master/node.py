@@ -54,7 +54,7 @@ _OLED_US = const(3000)
 class MasterNode:
     reraise = False  # tests: poll() re-raises instead of faulting
 
-    def __init__(self, uart, clock, overrides=None):
+    def __init__(self, uart, clock, overrides):
         self.clock = clock
         cfg = config_mod.merged(overrides)
         self.cfg = cfg

@@ -19,7 +19,7 @@ def dist(dx, dy):
 
 
 class Path:
-    def __init__(self, xs, ys, speeds=None):
+    def __init__(self, xs, ys, speeds):
         """xs, ys: sequences of vertex coordinates (m), at least 2, no two consecutive equal; speeds: per-vertex
         speed limits (m/s) or None. Or xs an int n: room for n vertices, which the caller writes into x and y and
         then close()s (the generators do: no list of the points ever exists, RAM the board does not have)."""
@@ -46,9 +46,9 @@ class Path:
             for i in range(n):
                 self.x[i] = xs[i]
                 self.y[i] = ys[i]
-            self.close()
+            self.close(0)
 
-    def close(self, n=0):
+    def close(self, n):
         """Arc lengths from the vertices (the first n of them, if given); checks them."""
         if n:
             if not 2 <= n <= len(self.x):
@@ -80,7 +80,7 @@ class Path:
             a += 2.0 * math.pi
         return a
 
-    def profile(self, geometry, w_max, accel, v_start=1e9, v_end=0.0):
+    def profile(self, geometry, w_max, accel, v_start, v_end):
         """Fill self.v: the fastest speed at each vertex within the curve bound, the waypoints' speeds, and
         `accel` (m/s^2) from v_start at the first vertex and down to v_end at the last. (The follower limits the
         acceleration from rest in time, so v_start defaults to no limit: a profile from 0 at s = 0 never starts.)"""
@@ -145,7 +145,7 @@ def circle(radius, x0=0.0, y0=0.0, th0=0.0, laps=1.0):
     r = abs(radius)
     sign = 1.0 if radius > 0 else -1.0
     n = min(max(int(math.ceil(2.0 * math.pi * r * laps / STEP_M)), 4), MAX_POINTS - 1)  # chords: 4 .. MAX_POINTS - 1
-    p = Path(n + 1, None)
+    p = Path(n + 1, None, None)
     c = math.cos(th0)
     sn = math.sin(th0)
     for k in range(n + 1):
@@ -154,7 +154,7 @@ def circle(radius, x0=0.0, y0=0.0, th0=0.0, laps=1.0):
         y = sign * r * (1.0 - math.cos(a))
         p.x[k] = x0 + c * x - sn * y
         p.y[k] = y0 + sn * x + c * y
-    return p.close()
+    return p.close(0)
 
 
 def lemniscate(a, x0=0.0, y0=0.0, th0=0.0):
@@ -163,7 +163,7 @@ def lemniscate(a, x0=0.0, y0=0.0, th0=0.0):
     if not 0.1 <= a <= 20.0:
         raise ValueError("lemniscate: the size a must be 0.1 to 20 m")
     n = min(max(int(math.ceil(6.1 * a / STEP_M)), 4), MAX_POINTS - 1)  # its length is 6.1 a
-    p = Path(n + 1, None)
+    p = Path(n + 1, None, None)
     rot = th0 - math.pi / 4.0  # its tangent at t = 0 is at +45 degrees
     c = math.cos(rot)
     sn = math.sin(rot)
@@ -173,7 +173,7 @@ def lemniscate(a, x0=0.0, y0=0.0, th0=0.0):
         y = x * math.cos(t)
         p.x[k] = x0 + c * x - sn * y
         p.y[k] = y0 + sn * x + c * y
-    return p.close()
+    return p.close(0)
 
 
 def zigzag_points(legs=4, leg_m=0.5, corner_deg=90.0, x0=0.0, y0=0.0, th0=0.0):
@@ -192,15 +192,15 @@ def zigzag_points(legs=4, leg_m=0.5, corner_deg=90.0, x0=0.0, y0=0.0, th0=0.0):
     return xs, ys
 
 
-def rounded(xs, ys, radius, step=STEP_M):
+def rounded(xs, ys, radius):
     """The polyline with every corner replaced by an arc of `radius` tangent to both legs (each tangent point at
     most 45 % of the way along a leg): a path a wheel-speed-bounded robot can follow without stopping. Arcs are
-    sampled every `step` (coarser if the whole would not fit in MAX_POINTS)."""
+    sampled every STEP_M (coarser if the whole would not fit in MAX_POINTS)."""
     n = len(xs)
     if n < 2 or n != len(ys):
         raise ValueError("a path needs at least 2 vertices")
     if n < 3 or radius <= 0.0:
-        return Path(xs, ys)
+        return Path(xs, ys, None)
     total = 0.0  # arc length of all the arcs, to size the sampling
     for i in range(1, n - 1):
         r, turn = _corner(xs, ys, i, radius)[2:4]
@@ -208,13 +208,14 @@ def rounded(xs, ys, radius, step=STEP_M):
     room = MAX_POINTS - 2 - 2 * (n - 2)  # vertices left for finer arcs
     if room < 0:
         raise ValueError("a rounded path of %d corners needs more than %d vertices" % (n - 2, MAX_POINTS))
+    step = STEP_M
     if total > 0.0 and total / step > room:
         step = total / room
     count = 2
     for i in range(1, n - 1):
         r, turn = _corner(xs, ys, i, radius)[2:4]
         count += 1 + max(int(math.ceil(abs(turn) * r / step)), 2)  # the arc's chords, at least 2
-    p = Path(count if count <= MAX_POINTS else MAX_POINTS, None)
+    p = Path(count if count <= MAX_POINTS else MAX_POINTS, None, None)
     px = p.x
     py = p.y
     px[0] = xs[0]

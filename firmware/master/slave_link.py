@@ -32,7 +32,7 @@ TIMED_OUT = 3
 
 
 class SlaveLink:
-    def __init__(self, uart, clock, on_telemetry, on_reboot=None):
+    def __init__(self, uart, clock, on_telemetry, on_reboot):
         self.uart = uart
         self.clock = clock
         self._on_telemetry = on_telemetry  # f(count_l, count_r): the odometry's update
@@ -45,18 +45,14 @@ class SlaveLink:
         self.mode = -1  # -1: nothing heard yet
         self.flags = 0
         self.t_ms = 0  # the slave's clock in its last telemetry (ms since its boot)
-        self.setpoint = [0.0, 0.0]  # rad/s
         self.speed = [0.0, 0.0]  # rad/s, measured by the slave
         self.duty = [0, 0]
-        self.count = [0, 0]
         self.last_err = 0
-        self.error_code = 0  # last ERROR frame's code
         self.config = None  # the slave's CONFIG values once asked
         self.gains = None  # the slave's GAINS values once asked (the host link relays them)
         self.heard_ms = clock.ticks_ms()  # last valid telemetry
         self.telemetry = 0
         self.frames_lost = 0  # frames from the slave missing by their sequence numbers
-        self.duplicates = 0  # frames that came twice (the same sequence number again)
         self.reboots = 0  # the slave's clock went backwards: it restarted
         self._seq = -1
         # the request in flight
@@ -68,7 +64,6 @@ class SlaveLink:
         self.req_state = ACKED
         self.req_result = M.OK
         self.ack_timeouts = 0
-        self.refusals = 0
 
     # receiving ------------------------------------------------------------------------------------------------
 
@@ -79,7 +74,6 @@ class SlaveLink:
     def _on_frame(self, msg_id, seq, flags, body, n):
         # every frame from the slave shares one sequence space: a gap in it is a frame lost on the way
         if seq == self._seq:
-            self.duplicates += 1
             return  # a repeat of the frame just handled: nothing new in it
         if self._seq >= 0:
             self.frames_lost += (seq - self._seq - 1) & 0xFF
@@ -93,12 +87,7 @@ class SlaveLink:
                 if self._on_reboot is not None:
                     self._on_reboot()  # before these counts are integrated: they start again from 0
             self.t_ms = t_ms
-            sp = self.setpoint
-            v = body[8] | (body[9] << 8)
-            sp[0] = (v - 65536 if v & 0x8000 else v) * 0.01
-            v = body[10] | (body[11] << 8)
-            sp[1] = (v - 65536 if v & 0x8000 else v) * 0.01
-            w = self.speed
+            w = self.speed  # (the slave's ramped setpoints, body[8:12], are not needed here)
             v = body[12] | (body[13] << 8)
             w[0] = (v - 65536 if v & 0x8000 else v) * 0.01
             v = body[14] | (body[15] << 8)
@@ -107,9 +96,6 @@ class SlaveLink:
             c_l = body[16] | (body[17] << 8) | (body[18] << 16) | ((hi - 256 if hi & 0x80 else hi) << 24)
             hi = body[23]
             c_r = body[20] | (body[21] << 8) | (body[22] << 16) | ((hi - 256 if hi & 0x80 else hi) << 24)
-            c = self.count
-            c[0] = c_l
-            c[1] = c_r
             d = self.duty
             v = body[24] | (body[25] << 8)
             d[0] = v - 65536 if v & 0x8000 else v
@@ -127,9 +113,7 @@ class SlaveLink:
                 result = body[6]
                 self.req_result = result
                 self.req_state = ACKED if result == M.OK else REFUSED
-                if result != M.OK:
-                    self.refusals += 1
-                elif was == M.SET_MODE:
+                if result == M.OK and was == M.SET_MODE:
                     self.mode = self._req_vals[0]  # the slave is in it now; its next telemetry will say so
         elif msg_id == M.HEARTBEAT:
             self.mode = body[8]
@@ -143,8 +127,6 @@ class SlaveLink:
                 self._req_id = 0
                 self.req_state = ACKED
                 self.req_result = M.OK
-        elif msg_id == M.ERROR:
-            self.error_code = body[4]
 
     def age_ms(self):
         """ms since the last valid telemetry."""

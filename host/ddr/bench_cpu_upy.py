@@ -341,7 +341,7 @@ class Master:
         # robot 40 % of the way to a point 1 m ahead
         lem = paths.lemniscate(0.5)
         curve = node.planner.curve(node.pose(), lem, "lemniscate")
-        point = node.planner.point(node.pose(), 1.0, 0.0)
+        point = node.planner.point(node.pose(), 1.0, 0.0, None)
         i = lem.n // 8
         h = lem.heading(i)
         self.goals = (("curve", curve, (lem.x[i] - 0.005 * math.sin(h), lem.y[i] + 0.005 * math.cos(h), h + 0.02)),
@@ -638,7 +638,7 @@ def with_host_link(node):
     from common import auth
     from master.host_link import HostLink
 
-    host = HostLink(node, _Listener(), auth.pads(bytes(range(32))), lambda n: bytes(n), 500)
+    host = HostLink(node, _Listener(), auth.pads(bytes(range(32))), lambda n: bytes(n), 500, None)
     host._accept()
     node.host = host
     return host
@@ -659,7 +659,7 @@ def host_paths(out, node):
     from master.host_link import HostLink
 
     pad = auth.pads(bytes(range(32)))
-    host = HostLink(node, _Listener(), pad, lambda n: bytes(n), 500)
+    host = HostLink(node, _Listener(), pad, lambda n: bytes(n), 500, None)
     attached = node.host
     node.host = None  # timed by hand, not through the node's passes
     host._accept()
@@ -670,7 +670,7 @@ def host_paths(out, node):
         for _ in range(n):
             host._read_ms = time.ticks_add(time.ticks_ms(), -1000)
             host._accept_ms = time.ticks_ms()
-            host.poll()
+            host.poll(True)
 
     out["master_host_read"] = best(reads, 2000)
     hb = signed(pad, bytes(8), M.HEARTBEAT, (0, 0, 0, 0), 1, 1)

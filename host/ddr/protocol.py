@@ -38,7 +38,8 @@ NAMES = {
     H.CURVE: ("CURVE", "kind legs size_mm corner_deg rounded"),
 }
 RESULTS = ("OK", "BAD_ARG", "BAD_STATE", "UNSUPPORTED", "BUSY", "AUTH", "NO_REPLY")
-# the master's modes and fault reasons (master/node.py's numbers: the board carries only those)
+# the slave's modes (common/messages.py's numbers), the master's modes and fault reasons (master/node.py's numbers: the board carries only those)
+SLAVE_MODES = ("DISARMED", "ARMED", "BENCH", "FAILSAFE", "ESTOP")
 MASTER_MODES = ("BOOT", "IDLE", "ARMED", "RUNNING", "FAULT", "ESTOP")
 MASTER_FAULTS = ("none", "slave lost", "slave failsafe", "slave estop", "slave reset", "refused", "no ack", "crash",
                  "stuck")

@@ -73,7 +73,7 @@ def _plan(node, setup, pose):
         if setup.corner_deg is not None:
             zz["corner_deg"] = setup.corner_deg
         xs, ys = paths.zigzag_points(zz["legs"], zz["leg_m"], zz["corner_deg"], x0, y0, th0)
-        goal = planner.path(pose, xs, ys, kind="zigzag", corners="round" if setup.through else "stop")
+        goal = planner.path(pose, xs, ys, None, kind="zigzag", corners="round" if setup.through else "stop")
         xy = np.column_stack([xs, ys])
         ref = {"kind": "path", "xy": xy, "corners": list(range(1, len(xy) - 1)), "goal": tuple(xy[-1])}
     else:  # path: a waypoint file, laid out from the robot's start

@@ -33,8 +33,9 @@ def top_speed(w_max_rad_s=None):
     with w_max_rad_s (rad/s) in place of its wheel-speed bound when given."""
     from master import config
 
-    radius = min(config.DEFAULTS["wheel_radius_l_m"], config.DEFAULTS["wheel_radius_r_m"])
-    w_max = config.DEFAULTS["w_max_rad_s"] if w_max_rad_s is None else w_max_rad_s
+    cfg = config.defaults()
+    radius = min(cfg["wheel_radius_l_m"], cfg["wheel_radius_r_m"])
+    w_max = cfg["w_max_rad_s"] if w_max_rad_s is None else w_max_rad_s
     return radius * w_max, radius, w_max
 
 

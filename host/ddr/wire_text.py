@@ -25,7 +25,7 @@ def _named(table, v):
 
 
 def mode_name(v):
-    return _named(M.MODE_NAMES, v)
+    return _named(protocol.SLAVE_MODES, v)
 
 
 def result_name(v):

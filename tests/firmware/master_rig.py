@@ -23,7 +23,7 @@ class NullUart:
 def node(**overrides):
     """A MasterNode on a silent UART: its cfg, geometry, follower and planner are what the tests drive."""
     for key in KINEMATIC:
-        if key in config.DEFAULTS and key not in overrides:
+        if key in config.defaults() and key not in overrides:
             overrides[key] = KINEMATIC[key]
     return MasterNode(NullUart(), SimClock(0), overrides)
 

@@ -38,7 +38,7 @@ def follow(name, path, start, ticks):
 def test_every_follower_converges_onto_a_line_and_stops_at_its_end():
     for name in FOLLOWERS:
         for start in LINE_STARTS:
-            n, robot, k, late = follow(name, paths.Path([0.0, 3.0], [0.0, 0.0]), start, 2000)
+            n, robot, k, late = follow(name, paths.Path([0.0, 3.0], [0.0, 0.0], None), start, 2000)
             tol = n.cfg["tol_m"]
             assert k is not None, (name, start)  # done: within tol_m of the end and slow
             assert abs(robot.x - 3.0) <= tol and abs(robot.y) <= 0.003, (name, start, robot.x, robot.y)
@@ -65,7 +65,7 @@ def test_every_follower_drives_the_planner_to_a_point_at_any_bearing():
         for bearing in (0.0, 0.7, 1.6, 3.0, -2.2, -0.4):
             x, y = math.cos(bearing), math.sin(bearing)  # 1 m away
             robot = R.Robot(n)
-            k = R.run_goal(n, n.planner.point((0.0, 0.0, 0.0), x, y), robot, 1000)
+            k = R.run_goal(n, n.planner.point((0.0, 0.0, 0.0), x, y, None), robot, 1000)
             assert k is not None, (name, bearing)
             err = math.sqrt((robot.x - x) ** 2 + (robot.y - y) ** 2)
             assert err < 0.01, (name, bearing, err)  # BRIEF section 8: final error < 1 cm

@@ -63,7 +63,7 @@ def test_zigzag_corners():
     for legs, leg_m, corner in ((4, 0.5, 90.0), (5, 0.3, 120.0), (1, 1.0, 90.0), (8, 0.25, 45.0)):
         xs, ys = paths.zigzag_points(legs, leg_m, corner, 1.0, 1.0, 0.3)
         assert len(xs) == legs + 1 == len(ys)
-        p = paths.Path(xs, ys)
+        p = paths.Path(xs, ys, None)
         for i in range(p.n - 1):
             assert abs(p.s[i + 1] - p.s[i] - leg_m) < F32
         assert abs(p.heading(0) - 0.3) < 1e-5
@@ -159,7 +159,7 @@ def test_the_profile_holds_the_curve_bound_on_a_circle():
 def test_the_profile_brakes_to_zero_at_the_end_within_the_acceleration():
     n = R.node()
     a = n.planner.accel_lin
-    for p in (paths.circle(0.5), paths.Path([0.0, 0.3, 0.6, 2.0], [0.0, 0.1, 0.0, 0.0]),
+    for p in (paths.circle(0.5), paths.Path([0.0, 0.3, 0.6, 2.0], [0.0, 0.1, 0.0, 0.0], None),
               paths.rounded(*(paths.zigzag_points(4, 0.5, 90.0) + (0.1,)))):
         profiled(n, p)
         last = p.n - 1
@@ -194,7 +194,7 @@ def test_speed_at_on_a_straight_stop_is_monotone():
     a = n.planner.accel_lin
     top = n.geometry.top_speed(n.w_max)
     xs = [0.2 * k for k in range(11)]  # 2 m in ten collinear segments
-    p = profiled(n, paths.Path(xs, [0.0] * 11))
+    p = profiled(n, paths.Path(xs, [0.0] * 11, None))
     sweep = _sweep(p)
     assert abs(sweep[0][1] - top) < 1e-5 and sweep[-1][1] == 0.0  # entered at the top speed (no v_start limit)
     for k in range(1, len(sweep)):
@@ -225,7 +225,7 @@ def test_bad_paths_are_refused():
     for xs, ys in (([0.0], [0.0]), ([0.0, 1.0], [0.0]), ([0.0, 0.0], [1.0, 1.0]),
                    ([0.001 * k for k in range(paths.MAX_POINTS + 1)], [0.0] * (paths.MAX_POINTS + 1))):
         try:
-            paths.Path(xs, ys)
+            paths.Path(xs, ys, None)
         except ValueError:
             continue
         assert False, (xs, ys)
@@ -239,5 +239,5 @@ def test_bad_paths_are_refused():
 
 def test_a_path_of_max_points_vertices():
     n = paths.MAX_POINTS
-    p = paths.Path([0.01 * k for k in range(n)], [0.0] * n)
+    p = paths.Path([0.01 * k for k in range(n)], [0.0] * n, None)
     assert p.n == n and abs(p.length - 0.01 * (n - 1)) < F32

@@ -27,7 +27,7 @@ def armed(**kw):
 def moving(**kw):
     """Armed and 0.3 s into a point goal 2 m ahead."""
     sim = armed(**kw)
-    assert sim.node.go(sim.node.planner.point(sim.node.pose(), 2.0, 0.0)) == M.OK
+    assert sim.node.go(sim.node.planner.point(sim.node.pose(), 2.0, 0.0, None)) == M.OK
     sim.run(0.3)
     assert sim.node.mode == N.RUNNING and sim.slave.true_speeds(sim.slave.t_us)[0] > 10.0
     return sim
@@ -52,7 +52,7 @@ def test_a_master_that_boots_while_the_slave_is_armed_disarms_it_first():
 
 def test_commands_out_of_turn_are_refused():
     sim = ready()
-    goal = sim.node.planner.point(sim.node.pose(), 1.0, 0.0)
+    goal = sim.node.planner.point(sim.node.pose(), 1.0, 0.0, None)
     assert sim.node.go(goal) == M.BAD_STATE  # not armed
     assert sim.node.disarm() == M.BAD_STATE
     assert sim.node.clear() == M.BAD_STATE
@@ -131,7 +131,7 @@ def test_a_slave_reboot_mid_goal_is_a_fault_and_the_pose_does_not_jump():
 def test_corrupted_lines_never_crash_either_board_and_the_goal_completes_or_fails_safe():
     faults = {"flip": 0.002, "drop": 0.002, "garbage": 0.02, "dup_write": 0.02}
     sim = armed(uart_faults=faults, uart_faults_up=faults, seed=3)
-    sim.node.go(sim.node.planner.point(sim.node.pose(), 1.0, 0.0))
+    sim.node.go(sim.node.planner.point(sim.node.pose(), 1.0, 0.0, None))
     sim.run(6.0, until=lambda s: s.node.goal is None)
     assert sim.node.crashes == 0 and sim.slave.node.crashes == 0
     if sim.node.mode == N.ARMED:
@@ -170,7 +170,7 @@ def test_odometry_follows_the_true_pose_and_a_radius_mismatch_shows_in_it():
 def test_a_path_that_doubles_back_is_driven_to_its_end():
     sim = armed()
     node = sim.node
-    node.go(node.planner.path(node.pose(), [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], corners="round"))
+    node.go(node.planner.path(node.pose(), [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], None, "path", "round"))
     far = [0.0]
     sim.run(10.0, until=lambda s: s.node.goal is None, on_tick=lambda s: far.__setitem__(0, max(far[0], s.x)))
     assert node.mode == N.ARMED and node.goals_done == 1
@@ -180,12 +180,12 @@ def test_a_path_that_doubles_back_is_driven_to_its_end():
 def test_goals_beyond_reach_are_refused_before_anything_moves():
     sim = armed()
     planner = sim.node.planner
-    for bad in (lambda: planner.point(sim.node.pose(), float("inf"), 0.0),
-                lambda: planner.point(sim.node.pose(), 1e30, 0.0),
+    for bad in (lambda: planner.point(sim.node.pose(), float("inf"), 0.0, None),
+                lambda: planner.point(sim.node.pose(), 1e30, 0.0, None),
                 lambda: planner.point(sim.node.pose(), 1.0, 0.0, float("nan")),
-                lambda: planner.path(sim.node.pose(), [0.0, 1e39], [0.0, 0.0]),
-                lambda: planner.path(sim.node.pose(), [0.0, 1.0, 1.0], [0.0, 0.0, 0.0], corners="round"),
-                lambda: planner.path(sim.node.pose(), [], [])):
+                lambda: planner.path(sim.node.pose(), [0.0, 1e39], [0.0, 0.0], None, "path", "stop"),
+                lambda: planner.path(sim.node.pose(), [0.0, 1.0, 1.0], [0.0, 0.0, 0.0], None, "path", "round"),
+                lambda: planner.path(sim.node.pose(), [], [], None, "path", "stop")):
         try:
             bad()
         except ValueError:
@@ -197,7 +197,7 @@ def test_goals_beyond_reach_are_refused_before_anything_moves():
 def test_a_blocked_robot_is_stopped_by_the_stall_watchdog():
     sim = armed(load=lambda t: (5000.0, 5000.0))  # a load no duty can overcome: the wheels cannot turn forward
     node = sim.node
-    node.go(node.planner.point(node.pose(), 1.0, 0.0))
+    node.go(node.planner.point(node.pose(), 1.0, 0.0, None))
     sim.run(5.0)
     assert node.mode == N.FAULT and node.fault == N.F_STUCK and node.goal is None
     assert node._wheels == [0.0, 0.0]

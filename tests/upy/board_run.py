@@ -22,7 +22,7 @@ from common import messages as M
 
 MODE = sys.argv[1]
 MAIN_PY = sys.argv[2]
-NAMES = M.MODE_NAMES
+NAMES = ("DISARMED", "ARMED", "BENCH", "FAILSAFE", "ESTOP")  # the slave's modes by number (ddr.protocol.SLAVE_MODES)
 
 
 def boot_main():

@@ -28,6 +28,10 @@ import sys
 import board_fakes as F
 from sim import oled_display as D  # the SSD1306 and its bus (on the board: the frozen driver, and machine's C)
 
+# master/board.py is imported as on the board (its module's objects count) but not run: `machine`, which it imports,
+# is C on the board (no heap); here the fakes' module stands in for it, registered before the baseline.
+sys.modules["machine"] = F
+
 FIRMWARE = ("master", "common")
 RUN_TICKS = 250  # 5 s of the goal at 50 Hz
 SAMPLE_TICKS = 10
@@ -40,7 +44,7 @@ _free0 = 0
 _path_peak = 0
 
 
-def _measured_init(self, xs, ys, speeds=None):
+def _measured_init(self, xs, ys, speeds):
     global _path_peak
     _real_init(self, xs, ys, speeds)
     gc.collect()
@@ -211,6 +215,7 @@ def node_run(image, wired=False):
     from common import messages as M
     from master import config, follow, goal, kinematics, odometry, paths, pins, slave_link, store  # noqa: F401
     from master import node as N
+    from master import board  # noqa: F401  (main.py imports it: board.run() builds everything below)
     if not wired:
         from common import auth, host_messages  # noqa: F401
         from master import host_link, oled
@@ -234,7 +239,7 @@ def node_run(image, wired=False):
     helper += f - gc.mem_free()
     node = N.MasterNode(uart, clock, None)
     if not wired:  # as the board runs it: the host link on Wi-Fi with a key, and the OLED page on its display
-        node.host = host_link.HostLink(node, listener, auth.pads(bytes(32)), lambda n: bytes(n), 500)
+        node.host = host_link.HostLink(node, listener, auth.pads(bytes(32)), lambda n: bytes(n), 500, None)
         node.oled = oled.build(D.SimDisplay, i2c)
     used_node = used(free0, "heap_master layout node:") - helper
     t = run_ms(node, slave, clock, 0, 400)  # BOOT: the slave heard, disarmed, its decode mode read
@@ -321,7 +326,7 @@ def alloc_run():
     slave = Slave(M, frame, uart, clock, 390)
     one = bytearray(1)
     ints = IntSink(M)
-    link = SlaveLink(uart, clock, ints.counts)
+    link = SlaveLink(uart, clock, ints.counts, None)
     parser = frame.Parser(ints.frame, M.SCHEMAS, M.SIZES)
     hb = M.Encoder()
     hb_fmt = M.FORMATS[M.HEARTBEAT]
@@ -439,7 +444,7 @@ def passes_run():
     N.MasterNode.reraise = True
     node = N.MasterNode(uart, clock, None)
     client = F.Socket()  # with the host link streaming to a client and the OLED refreshing, as on the board
-    node.host = host_link.HostLink(node, F.Listener([client]), auth.pads(bytes(32)), lambda n: bytes(n), 500)
+    node.host = host_link.HostLink(node, F.Listener([client]), auth.pads(bytes(32)), lambda n: bytes(n), 500, None)
     i2c = D.QuietI2c()
     node.oled = oled.build(D.SimDisplay, i2c)
     t = run_ms(node, slave, clock, 0, 400)
