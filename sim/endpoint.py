@@ -280,7 +280,8 @@ class UartTap:
 
 
 class OledPng:
-    """The simulated master's OLED panel (its SSD1306's RAM) written as a PNG whenever it changed."""
+    """The simulated master's OLED panel (its SSD1306's RAM, as the panel lights it) written as a PNG whenever it
+    changed."""
 
     def __init__(self, path, i2c):
         from sim import oled_display
@@ -292,7 +293,7 @@ class OledPng:
         self.writes = 0
 
     def update(self, robot=None):
-        ram = bytes(self.i2c.ram)
+        ram = self.i2c.picture()
         if ram != self._last:
             self._last = ram
             self._png(self.path, ram)

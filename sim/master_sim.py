@@ -122,7 +122,9 @@ class MasterSim:
         for msg_id in uart.writes:
             work += c(_TX_PATH.get(msg_id, "tx_ACK"))
         if node.oled_unit:
-            work += c("master_oled_line") if node.oled_unit == 1 else c("master_oled_page") + c("master_oled_i2c")
+            unit = node.oled_unit  # (master.oled's LINE, PAGE, DRAW)
+            work += c("master_oled_line") if unit == 1 else (c("master_oled_draw") if unit == 3 else
+                                                              c("master_oled_page") + c("master_oled_i2c"))
         if host is not None:
             now = (host.reads, host.checked, host.handled, host.sent, host.planned)
             for path, a, b in zip(_HOST_PATHS, h0, now):

@@ -20,8 +20,10 @@ PNG_SCALE = 4  # each display pixel as a 4 x 4 block: 512 x 256
 class SimI2c:
     """machine.SoftI2C's writeto / writevto with an SSD1306 on the bus (or none: present=False, every write raises
     OSError(ENODEV) as the port's does). The display's controller is modelled as far as the page needs: command
-    streams (control byte 0x00) and single commands (0x80) with SET_COL_ADDR / SET_PAGE_ADDR, and data (0x40)
-    written in horizontal addressing into `ram` (128 x 8 pages, MONO_VLSB like the framebuffer)."""
+    streams (control byte 0x00) and single commands (0x80) with SET_COL_ADDR / SET_PAGE_ADDR, the one-argument
+    commands' last values in `settings` (SET_MUX_RATIO 0xA8: the rows the panel drives, less one), and data (0x40)
+    written in horizontal addressing into `ram` (128 x 8 pages, MONO_VLSB like the framebuffer). picture(): the RAM
+    as the panel shows it (rows beyond the multiplex ratio dark)."""
 
     def __init__(self, present=True, addr=ADDR):
         self.present = present
@@ -33,8 +35,8 @@ class SimI2c:
         self._pages = [0, 7]
         self._col = 0
         self._page = 0
-        self._args = []  # the command being gathered
-        self._cmds = bytearray()
+        self._cmds = bytearray()  # the command being gathered
+        self.settings = {}  # one-argument command -> its last argument
 
     def writeto(self, addr, buf, stop=True):
         self.writevto(addr, (buf,), stop)
@@ -73,10 +75,23 @@ class SimI2c:
             else:
                 self._pages = [c[1] & 7, c[2] & 7]
                 self._page = self._pages[0]
-        elif c[0] in (0x81, 0x20, 0xA8, 0xD3, 0xD5, 0xD9, 0xDA, 0xDB, 0x8D):  # one argument each
+        elif c[0] in (0x81, 0x20, 0xA8, 0xAD, 0xD3, 0xD5, 0xD9, 0xDA, 0xDB, 0x8D):  # one argument each
             if len(c) < 2:
                 return
+            self.settings[c[0]] = c[1]
         self._cmds = bytearray()
+
+    def picture(self):
+        """The panel's 64 rows as it lights them: `ram`, with the rows past SET_MUX_RATIO's dark (a panel left at the
+        8 rows a one-page driver sets shows one text row)."""
+        rows = self.settings.get(0xA8, 63) + 1
+        out = bytearray(self.ram)
+        for y in range(rows, 64):
+            band = (y >> 3) * 128
+            bit = ~(1 << (y & 7)) & 0xFF
+            for x in range(128):
+                out[band + x] &= bit
+        return bytes(out)
 
     def _data(self, v):
         self.ram[self._page * 128 + self._col] = v
@@ -107,21 +122,36 @@ class QuietI2c:
 
 
 class SimDisplay(framebuf.FrameBuffer):
-    """ssd1306.SSD1306_I2C(width, height, i2c) as the page uses it: a MONO_VLSB FrameBuffer over `buffer`, with
-    `addr`; its constructor talks to the display as the driver's does (so a missing one raises OSError) and leaves
-    it cleared."""
+    """ssd1306.SSD1306_I2C(width, height, i2c, addr) (micropython-lib's driver, frozen in the board's firmware) as far
+    as the page uses it: a MONO_VLSB FrameBuffer over `buffer` (height // 8 pages of `width` bytes), with `addr`,
+    write_cmd() and show(); its constructor sends the driver's initialisation (so a missing display raises OSError,
+    and SET_MUX_RATIO is height - 1, as the driver's) and shows the cleared buffer."""
 
     def __init__(self, width, height, i2c, addr=ADDR):
         self.width = width
         self.height = height
         self.i2c = i2c
         self.addr = addr
-        self.buffer = bytearray(height // 8 * width)
+        self.pages = height // 8
+        self.temp = bytearray(2)
+        self.buffer = bytearray(self.pages * width)
         super().__init__(self.buffer, width, height, framebuf.MONO_VLSB)
-        i2c.writeto(addr, b"\x80\xae")  # DISPLAY_OFF, the driver's first command
-        i2c.writeto(addr, b"\x00\x20\x00\x21\x00\x7f\x22\x00\x07")  # horizontal addressing, the whole screen
-        i2c.writevto(addr, (b"\x40", self.buffer))  # show(): the cleared buffer
-        i2c.writeto(addr, b"\x80\xaf")  # DISPLAY_ON
+        for cmd in (0xAE, 0x20, 0x00, 0x40, 0xA1, 0xA8, height - 1, 0xC8, 0xD3, 0x00, 0xDA,
+                    0x02 if width > 2 * height else 0x12, 0xD5, 0x80, 0xD9, 0xF1, 0xDB, 0x30, 0x81, 0xFF, 0xA4, 0xA6,
+                    0xAD, 0x30, 0x8D, 0x14, 0xAF):
+            self.write_cmd(cmd)
+        self.fill(0)
+        self.show()
+
+    def write_cmd(self, cmd):
+        self.temp[0] = 0x80  # Co=1, D/C#=0
+        self.temp[1] = cmd
+        self.i2c.writeto(self.addr, self.temp)
+
+    def show(self):
+        for cmd in (0x21, 0, self.width - 1, 0x22, 0, self.pages - 1):
+            self.write_cmd(cmd)
+        self.i2c.writevto(self.addr, (b"\x40", self.buffer))
 
 
 def png_bytes(ram, width=128, height=64, scale=PNG_SCALE):

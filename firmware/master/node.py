@@ -85,7 +85,7 @@ class MasterNode:
         self._clearing = False
         self.host = None  # master.host_link.HostLink, when the board has Wi-Fi
         self.oled = None  # master.oled's status page, when a display answered
-        self.oled_unit = 0  # what its last step did (master.oled: NOTHING, LINE, PAGE; the simulator charges it)
+        self.oled_unit = 0  # what its last step did (master.oled: NOTHING, LINE, PAGE, DRAW; the simulator charges it)
 
     # commands (the host link calls these; each returns an ACK result) -----------------------------------------
 

@@ -1,13 +1,14 @@
-# The master's OLED status page: the node's state as 16 x 8 characters on an SSD1306 (128 x 64), composed and drawn
-# one half line (8 cells) and sent one half page (64 bytes) per call, so that no call holds the main loop for more
-# than ~2-3 ms of board time (docs/oled.md).
+# The master's OLED status page: the node's state as 16 x 8 characters on an SSD1306 (128 x 64), composed one half
+# line (8 cells), drawn one half line and sent one half page (64 bytes) per call, so that no call holds the main loop
+# for more than ~2-3 ms of board time (docs/oled.md).
 #
 # The page's text is a bytearray of character codes, composed by integer formatting of its own (no str, no float
 # arithmetic: a float is read through struct into a fixed-point int, so nothing allocates on the unix port either);
-# only the cells that changed are drawn, and only the half pages whose cells changed are sent. A character is one blit
-# of its glyph, out of a strip drawn once by framebuf's text(), into a FrameBuffer over its row's page of the
-# display's framebuffer (which clips it to the cell). The display is the frozen `ssd1306` driver's SSD1306_I2C (a
-# framebuf.FrameBuffer).
+# only the half lines whose cells changed are drawn and sent. The picture lives in the display's RAM, not in ours:
+# the frozen `ssd1306` driver's SSD1306_I2C (a framebuf.FrameBuffer) is made one page high, 128 bytes instead of the
+# whole screen's 1024, and the panel is then set to its 64 rows. A half line is drawn into its half of that page
+# buffer (one blit per character, of its glyph out of a strip drawn once by framebuf's text(): the buffer clips it
+# to the cell) and sent at once to its place on the panel, before the next half line reuses the buffer.
 import struct
 
 import framebuf
@@ -27,75 +28,81 @@ PERIOD_MS = 500  # a refresh starts every 500 ms (2 Hz)
 MOVING_PERIOD_MS = 2000  # while the robot drives (node.mode RUNNING): a quarter of the display's CPU
 # what one step() did (the simulator charges each its cost: master_oled_line, master_oled_page)
 NOTHING = 0
-LINE = 1  # composed one half line and drew its changed characters
+LINE = 1  # composed one half line and compared it with what the panel shows
 PAGE = 2  # sent one half page to the display
-_RUNNING = const(3)  # node.mode while a goal is driven (MODES[3])
+DRAW = 3  # drew a changed half line into the page buffer (its PAGE follows)
+_RUNNING = const(3)  # node.mode while a goal is driven (MODES' fourth)
 _HALF = const(64)  # bytes (and pixel columns) of a half page
+_DRAW_DUE = const(1)  # (StatusPage._due)
+_SEND_DUE = const(2)
 # The characters the page can show (8 bytes of RAM each); any other code draws as '?'.
 GLYPHS = b" 0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZ-+./:%?"
 _UNKNOWN = const(43)  # index of '?' in GLYPHS
 _SPACE = const(32)
 _NAN = const(-0x3FFFFFFF)  # _fixed() of a NaN
 _SAT = const(0x1FFFFFFF)  # _fixed() of a value too large for it (and of an infinity), signed
-# the node's modes and faults in their order (master/node.py); the host's names are ddr.protocol's
-MODES = (b"BOOT", b"IDLE", b"ARMED", b"RUNNING", b"FAULT", b"ESTOP")
-FAULTS = (b"NONE", b"SLAVE LOST", b"SLAVE FAILSAFE", b"SLAVE ESTOP", b"SLAVE RESET", b"REFUSED", b"NO ACK", b"CRASH",
-          b"STUCK")
-# goal kinds as the planner and the host tools name them, shortened to 8 characters; others show as GOAL
-KINDS = (("point", b"POINT"), ("points", b"POINTS"), ("path", b"PATH"), ("circle", b"CIRCLE"),
-         ("lemniscate", b"LEMNISC"), ("zigzag", b"ZIGZAG"))
+# Names as fixed-width fields of one bytes constant each (in flash; a tuple of bytes would be an object per name in
+# RAM), space-padded: the node's modes and faults in their order (master/node.py; the host's names are
+# ddr.protocol's), and the goal kinds of KINDS (the planner's and host tools' names) shortened to 7; others: GOAL.
+MODES = b"BOOT   IDLE   ARMED  RUNNINGFAULT  ESTOP  "
+_MODE_W = const(7)
+FAULTS = b"NONE          SLAVE LOST    SLAVE FAILSAFE" b"SLAVE ESTOP   SLAVE RESET   REFUSED       " \
+         b"NO ACK        CRASH         STUCK         "
+_FAULT_W = const(14)
+KINDS = ("point", "points", "path", "circle", "lemniscate", "zigzag")
+KIND_NAMES = b"POINT  POINTS PATH   CIRCLE LEMNISCZIGZAG "
+_KIND_W = const(7)
 # each row is composed in two parts, columns 0 .. _SPLIT[row] - 1 with its left half (the first unit) and the rest
 # with its right half (the second), at a column no field crosses: 8 but for the fault's name (row 1, all of it in the
 # first) and the host's frames accepted (row 7: columns 5-9)
 _SPLIT = b"\x08\x10\x08\x08\x08\x08\x08\x0a"
+# the panel's own settings for 64 rows, which the driver, made one page high, set for 8: SET_MUX_RATIO 63,
+# SET_COM_PIN_CFG alternative (a command stream: control byte 0x00)
+_PANEL_64 = b"\x00\xa8\x3f\xda\x12"
 
 
 class StatusPage:
-    """The status page on `fb` (a MONO_VLSB framebuf.FrameBuffer of 128 x 64 over its bytes `fb.buffer`, as
-    ssd1306.SSD1306_I2C is), sent by show_half(h) (h 0..15: fb.buffer[64 * h:64 * (h + 1)], page h // 2, columns
-    64 * (h % 2) ..). step(node) does one unit of work a call. A refresh starts every period_ms, every
-    moving_period_ms while node.mode is RUNNING."""
+    """The status page on `fb`, one page of the display (a MONO_VLSB framebuf.FrameBuffer of 128 x 8 over its 128
+    bytes `fb.buffer`, as ssd1306.SSD1306_I2C made 8 pixels high is), sent by show_half(h) (h 0..15: the half of
+    fb.buffer that h % 2 says, to page h // 2 of the panel at columns 64 * (h % 2) ..). step(node) does one unit of
+    work a call. A refresh starts every period_ms, every moving_period_ms while node.mode is RUNNING."""
 
-    def __init__(self, fb, show_half, period_ms=PERIOD_MS, moving_period_ms=MOVING_PERIOD_MS):
+    def __init__(self, fb, show_half, period_ms, moving_period_ms):
         self.fb = fb
         self.show_half = show_half
         self.period_ms = period_ms
         self.moving_period_ms = moving_period_ms
         n = len(GLYPHS)
-        # the glyphs one above the other (8 wide, 8 * n high: band i is glyph i's 8 columns), and one FrameBuffer
-        # per text row over its page of fb's bytes: a blit from the strip into a row is clipped to that row's 8 pixel
-        # rows, so one blit of 64 pixels draws a character
+        # the glyphs one above the other (8 wide, 8 * n high: band i is glyph i's 8 columns): a blit of the strip
+        # into fb, 8 pixels high, is clipped to fb's rows, so one blit of 64 pixels draws a character
         strip = framebuf.FrameBuffer(bytearray(8 * n), 8, 8 * n, framebuf.MONO_VLSB)
         for i in range(n):
             strip.text(chr(GLYPHS[i]), 0, 8 * i, 1)  # (construction only: the str is the one allocation)
         self._strip = strip
-        mv = memoryview(fb.buffer)
-        self._rows = [framebuf.FrameBuffer(mv[r * WIDTH:(r + 1) * WIDTH], WIDTH, 8, framebuf.MONO_VLSB)
-                      for r in range(ROWS)]
         glyph = bytearray(96)  # character code - 32 -> index in GLYPHS
         for c in range(96):
             glyph[c] = _UNKNOWN
         for i in range(n):
             glyph[GLYPHS[i] - 32] = i
         self._glyph = glyph
-        self.text = bytearray(COLS * ROWS)  # what fb shows, row by row (character codes)
+        self.text = bytearray(COLS * ROWS)  # what the panel shows, row by row (character codes)
         for i in range(COLS * ROWS):
             self.text[i] = _SPACE
         self.line = bytearray(COLS)  # the line being composed
         self._f32 = bytearray(4)
-        self._goal = None  # the goal whose kind _kind holds
-        self._kind = b""
-        fb.fill(0)
+        self._goal = None  # the goal whose kind _kind holds (an index in KINDS, -1: none of them)
+        self._kind = -1
         self._half = -1  # the half line to compose next (-1: waiting for the next refresh)
-        self._send = False  # the half page of _half is due before the next half line
+        self._due = 0  # what half line _half needs before the next one: 0 nothing, _DRAW_DUE (it changed), _SEND_DUE
         self._dirty = 0xFFFF  # half pages to send even if their cells did not change: all, the first time
         self._start = 0  # ms, when the last refresh started
         self._started = False
         self.refreshes = 0
 
     def step(self, node):
-        """At most one unit of work: NOTHING, LINE (one half line composed, its changed cells drawn: 8 at most) or
-        PAGE (one half page sent). A refresh is 16 LINEs, each followed by the PAGE of that half when it changed."""
+        """At most one unit of work: NOTHING, LINE (one half line composed and compared), DRAW (a changed one drawn
+        into fb) or PAGE (that half page sent). A refresh is 16 LINEs, each followed by a DRAW and the PAGE of that
+        half when it changed."""
         h = self._half
         if h < 0:
             clock = node.clock
@@ -112,14 +119,25 @@ class StatusPage:
                 self._start = now
             h = 0
             self._half = 0
-        if self._send:
-            self._send = False
+        due = self._due
+        if due == _SEND_DUE:
+            self._due = 0
             self.show_half(h)
             self._dirty &= ~(1 << h)
             self._next(h)
             return PAGE
-        if self._line(node, h) or (self._dirty >> h) & 1:
-            self._send = True
+        row = h >> 1
+        if due == _DRAW_DUE:
+            self._cells(row, 8 * (h & 1))
+            self._due = _SEND_DUE
+            return DRAW
+        if h & 1:
+            if _SPLIT[row] < COLS:
+                self._compose_right(node, row)
+        else:
+            self._compose_left(node, row)
+        if self._changed(row, 8 * (h & 1)) or (self._dirty >> h) & 1:
+            self._due = _DRAW_DUE
         else:
             self._next(h)
         return LINE
@@ -131,18 +149,6 @@ class StatusPage:
         else:
             self._half = h + 1
 
-    def _line(self, node, h):
-        """Half line h: its part of the line composed, its changed cells drawn. Returns True if any changed."""
-        row = h >> 1
-        if h & 1:
-            if _SPLIT[row] < COLS:
-                self._compose_right(node, row)
-        else:
-            self._compose_left(node, row)
-        return self._draw(row, 8 * (h & 1))
-
-    # drawing --------------------------------------------------------------------------------------------------
-
     def _compose_left(self, node, row):
         """Columns 0 .. _SPLIT[row] - 1 of line `row` into self.line."""
         line = self.line
@@ -152,11 +158,10 @@ class StatusPage:
             line[i] = _SPACE
             i += 1
         if row == 0:
-            self._put(0, MODES[node.mode] if 0 <= node.mode < len(MODES) else b"?")
+            self._name(0, MODES, _MODE_W, node.mode)
         elif row == 1:
-            self._put(0, b"F")
-            f = node.fault
-            self._put(2, FAULTS[f] if 0 <= f < len(FAULTS) else b"?")
+            line[0] = 70  # F
+            self._name(2, FAULTS, _FAULT_W, node.fault)
         elif row == 2:
             line[0] = 88  # X
             self._length(7, node.odometry.x)
@@ -206,13 +211,16 @@ class StatusPage:
             if goal is not None:
                 if goal is not self._goal:
                     self._goal = goal
-                    self._kind = b"GOAL"
+                    self._kind = -1
                     k = 0
                     while k < len(KINDS):
-                        if KINDS[k][0] == goal.kind:
-                            self._kind = KINDS[k][1]
+                        if KINDS[k] == goal.kind:
+                            self._kind = k
                         k += 1
-                self._put(8, self._kind)
+                if self._kind < 0:
+                    self._put(8, b"GOAL")
+                else:
+                    self._name(8, KIND_NAMES, _KIND_W, self._kind)
         elif row == 2:
             line[8] = 89  # Y
             self._length(15, node.odometry.y)
@@ -234,13 +242,10 @@ class StatusPage:
             line[11] = 82  # R: refused
             self._number(16, _clip(node.host.refused, 9999), 0)
 
-    def _draw(self, row, col):
-        """The changed cells of columns col .. col + 7 of self.line into text and fb. Returns True if any changed."""
+    def _changed(self, row, col):
+        """Columns col .. col + 7 of self.line into text. Returns True if any of them changed."""
         line = self.line
         text = self.text
-        glyph = self._glyph
-        strip = self._strip
-        dst = self._rows[row]  # (dst.blit(...) below is a method call; taking dst.blit would build a bound method)
         t = row * COLS + col
         end = col + 8
         changed = False
@@ -248,11 +253,24 @@ class StatusPage:
             c = line[col]
             if c != text[t]:
                 text[t] = c
-                dst.blit(strip, 8 * col, -8 * (glyph[c - 32] if 32 <= c < 128 else _UNKNOWN))
                 changed = True
             col += 1
             t += 1
         return changed
+
+    def _cells(self, row, col):
+        """The 8 cells of text at row, columns col .. col + 7, into their half of fb (the page buffer)."""
+        text = self.text
+        glyph = self._glyph
+        strip = self._strip
+        fb = self.fb  # (fb.blit(...) below is a method call; taking fb.blit would build a bound method)
+        t = row * COLS + col
+        end = col + 8
+        while col < end:
+            c = text[t]
+            fb.blit(strip, 8 * col, -8 * (glyph[c - 32] if 32 <= c < 128 else _UNKNOWN))
+            col += 1
+            t += 1
 
     # formatting (into self.line) -------------------------------------------------------------------------------
 
@@ -262,6 +280,19 @@ class StatusPage:
         n = len(name)
         while i < n and col < COLS:
             line[col] = name[i]
+            col += 1
+            i += 1
+
+    def _name(self, col, table, width, k):
+        """Name k of `table` (fields of `width` bytes, space-padded) from column col; '?' if it has no such name."""
+        if not 0 <= k < len(table) // width:
+            self.line[col] = 63  # ?
+            return
+        line = self.line
+        i = k * width
+        end = i + width
+        while i < end and col < COLS:
+            line[col] = table[i]
             col += 1
             i += 1
 
@@ -344,10 +375,10 @@ def _clip(n, top):
 
 
 class I2cPages:
-    """show_half for an SSD1306 on I2C: half page h of `buffer` (64 bytes, page h // 2, columns 64 * (h % 2) ..) in
-    one write of 65 bytes (the data control byte, then the 64), after one write of 7 that points the display's RAM at
-    it (a command stream: control byte 0x00, then SET_COL_ADDR 0 63 or 64 127, SET_PAGE_ADDR p p). Allocation-free:
-    the command, the views and the buffer list are made here."""
+    """show_half for an SSD1306 on I2C: the half of the page buffer `buffer` (128 bytes) that h % 2 says, to page
+    h // 2 at columns 64 * (h % 2) .., in one write of 65 bytes (the data control byte, then the 64), after one write
+    of 7 that points the display's RAM at it (a command stream: control byte 0x00, then SET_COL_ADDR 0 63 or 64 127,
+    SET_PAGE_ADDR p p). Allocation-free: the command, the two views and the buffer list are made here."""
 
     def __init__(self, i2c, addr, buffer):
         self.addr = addr
@@ -355,7 +386,7 @@ class I2cPages:
         self._writevto = i2c.writevto
         self._cmd = bytearray(b"\x00\x21\x00\x3f\x22\x00\x00")
         mv = memoryview(buffer)
-        self._halves = [mv[h * _HALF:(h + 1) * _HALF] for h in range(HALVES)]
+        self._halves = [mv[:_HALF], mv[_HALF:2 * _HALF]]
         self._vec = [b"\x40", None]  # (the control byte, then the half's view)
 
     def show(self, h):
@@ -367,16 +398,19 @@ class I2cPages:
         cmd[5] = p
         cmd[6] = p
         vec = self._vec
-        vec[1] = self._halves[h]
+        vec[1] = self._halves[h & 1]
         self._writeto(self.addr, cmd)
         self._writevto(self.addr, vec)
 
 
 def build(display, i2c):
-    """The status page on an SSD1306 at 128 x 64 on `i2c` (display: ssd1306.SSD1306_I2C, or a stand-in with its
-    constructor, `addr` and `buffer`), or None when no display answers (OSError: the robot runs without one)."""
+    """The status page on an SSD1306 of 128 x 64 on `i2c` (display: ssd1306.SSD1306_I2C, or a stand-in with its
+    constructor and its `addr` and `buffer`), or None when no display answers (OSError: the robot runs without one).
+    The driver is made one page high (its buffer: 128 bytes) and the panel then set for its 64 rows; the driver's
+    constructor has cleared page 0, the page's first refresh sends all 16 halves."""
     try:
-        d = display(WIDTH, HEIGHT, i2c)
+        d = display(WIDTH, 8, i2c)
+        i2c.writeto(d.addr, _PANEL_64)
     except OSError:
         return None
-    return StatusPage(d, I2cPages(i2c, d.addr, d.buffer).show)
+    return StatusPage(d, I2cPages(i2c, d.addr, d.buffer).show, PERIOD_MS, MOVING_PERIOD_MS)

@@ -755,24 +755,25 @@ class _OledNode:
 
 def oled_paths(out, detail):
     """master_oled_line: the OLED status page's dearest LINE unit, one half line (h 0..15: row h // 2, columns
-    8 * (h % 2) ..) composed and all 8 of its cells drawn (every cell changed: the text they are compared with is
-    cleared first, that clearing timed apart and taken out), each of the 16 in detail (master_oled_line_<h>; row 1's
-    right half only draws: its line is composed whole with the left half); master_oled_page: the Python side of one
-    half page sent, I2cPages.show on a bus of Python stubs (the wire, and SoftI2C's C, are master_oled_i2c:
-    ddr.cpucal.OLED_PAGE_I2C_US)."""
+    8 * (h % 2) ..) composed and compared with what the panel shows, all 8 of its cells changed (the text they are
+    compared with is cleared first and the page pointed at half h, that setting up timed apart and taken out), each
+    of the 16 in detail (master_oled_line_<h>; row 1's right half composes nothing: its line is composed whole with
+    the left half); master_oled_draw: a DRAW unit, the 8 cells of a half line blitted into the page buffer;
+    master_oled_page: the Python side of one half page sent, I2cPages.show on a bus of Python stubs (the wire, and
+    SoftI2C's C, are master_oled_i2c: ddr.cpucal.OLED_PAGE_I2C_US)."""
     from master import goal as mgoal
     from master import oled
     from sim import oled_display as D
 
     bus = D.QuietI2c()
-    display = D.SimDisplay(128, 64, bus)
+    display = D.SimDisplay(128, 8, bus)  # (one page high, as oled.build makes it)
     pages = oled.I2cPages(bus, display.addr, display.buffer)
-    page = oled.StatusPage(display, pages.show)
+    page = oled.StatusPage(display, pages.show, oled.PERIOD_MS, oled.MOVING_PERIOD_MS)
     node = _OledNode(mgoal.Goal("zigzag", [0, 1, 2, 3, 4, 5]))
     node.goal.i = 3
     text = memoryview(page.text)
     blank = bytes(8)
-    unit = page._line
+    unit = page.step
     per = []
     for h in range(oled.HALVES):  # in order: row 1's right half draws the line its left half composed
         cells = text[8 * h:8 * h + 8]
@@ -780,16 +781,34 @@ def oled_paths(out, detail):
         def cleared(n, _):
             for _ in range(n):
                 cells[:] = blank
+                page._half = h
+                page._due = 0
 
         def half(n, _):
             for _ in range(n):
                 cells[:] = blank
-                unit(node, h)
+                page._half = h
+                page._due = 0
+                unit(node)
 
         t_half, t_clear = best_pair(half, cleared, 400)
         detail["master_oled_line_%d" % h] = t_half - t_clear
         per.append(t_half - t_clear)
     out["master_oled_line"] = max(per)
+
+    def pointed(n, _):
+        for _ in range(n):
+            page._half = 7
+            page._due = 1  # (oled._DRAW_DUE)
+
+    def drawn(n, _):
+        for _ in range(n):
+            page._half = 7
+            page._due = 1
+            unit(node)
+
+    t_draw, t_point = best_pair(drawn, pointed, 400)
+    out["master_oled_draw"] = t_draw - t_point
     out["master_oled_page"] = call_cost(pages.show, (7,))
 
 

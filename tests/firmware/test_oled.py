@@ -1,7 +1,7 @@
 # The master's OLED status page (master/oled.py): the characters of known states, fields clipped rather than
 # overflowing, one unit of work per step (a half line: 8 cells at most; a half page), only changed half pages sent,
 # the refresh period (and the longer one while the robot drives), the pixels as framebuf's text() draws them, what
-# reaches the display, and no display at all.
+# reaches the display (a page buffer of one page, the panel set for its 64 rows), and no display at all.
 from oled_rig import D, G, Host, Node, known, page_text, refreshed
 from master import oled
 from sim.hal import SimClock
@@ -56,7 +56,7 @@ def test_every_mode_and_fault_has_its_name():
         names.append((t[0].rstrip(), t[1].rstrip()))
     assert names == [(b"BOOT", b"F SLAVE ESTOP"), (b"IDLE", b"F SLAVE RESET"), (b"ARMED", b"F REFUSED"),
                      (b"RUNNING", b"F NO ACK"), (b"FAULT", b"F CRASH"), (b"ESTOP", b"F STUCK")]
-    assert len(oled.MODES) == 6 and len(oled.FAULTS) == 9
+    assert len(oled.MODES) == 6 * 7 and len(oled.FAULTS) == 9 * 14 and len(oled.KIND_NAMES) == 7 * len(oled.KINDS)
 
 
 def test_small_and_negative_numbers():
@@ -86,10 +86,10 @@ def run_refresh(page, n):
 def test_one_unit_per_step_and_only_the_changed_half_pages_are_sent():
     n = known("running")
     sent = []
-    page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), sent.append, moving_period_ms=500)
-    units = [page.step(n) for _ in range(34)]
-    # the first refresh sends every half page (the display's RAM is not known): a half line, then its half page
-    assert units == [oled.LINE, oled.PAGE] * 16 + [oled.NOTHING] * 2 and sent == list(range(16))
+    page = oled.StatusPage(D.SimDisplay(128, 8, D.QuietI2c()), sent.append, oled.PERIOD_MS, 500)
+    units = [page.step(n) for _ in range(50)]
+    # the first refresh sends every half page (the display's RAM is not known): a half line composed, drawn, sent
+    assert units == [oled.LINE, oled.DRAW, oled.PAGE] * 16 + [oled.NOTHING] * 2 and sent == list(range(16))
     n.clock.advance_to(n.clock.now_us + 500000)
     n.link.heard_ms = n.clock.ticks_ms() - 20  # (the slave's age as it was)
     units = [page.step(n) for _ in range(18)]
@@ -99,9 +99,9 @@ def test_one_unit_per_step_and_only_the_changed_half_pages_are_sent():
     n.link.speed[1] = -1.0  # row 5, right half (11)
     n.goal.i = 3  # row 3, right half (7)
     n.odometry.x = 1.5  # row 2, left half (4)
-    units = [page.step(n) for _ in range(20)]
-    L, P = oled.LINE, oled.PAGE
-    assert units == [L] * 5 + [P] + [L] * 3 + [P] + [L] * 4 + [P] + [L] * 4 + [oled.NOTHING]
+    units = [page.step(n) for _ in range(23)]
+    L, D_, P = oled.LINE, oled.DRAW, oled.PAGE
+    assert units == [L] * 5 + [D_, P] + [L] * 3 + [D_, P] + [L] * 4 + [D_, P] + [L] * 4 + [oled.NOTHING]
     assert sent[16:] == [4, 7, 11] and page.refreshes == 3
     n.clock.advance_to(n.clock.now_us + 500000)
     n.link.heard_ms = n.clock.ticks_ms() - 20
@@ -114,27 +114,36 @@ def test_one_unit_per_step_and_only_the_changed_half_pages_are_sent():
     assert sent[19:] == [2, 3, 3] and page_text(page)[1] == b"F SLAVE ESTOP   "
 
 
-def test_a_line_unit_draws_at_most_8_cells_all_in_its_half():
+def test_a_line_unit_composes_at_most_8_cells_its_draw_unit_their_half_of_the_buffer_and_its_page_unit_sends_it():
     for state in ("running", "extremes", "fault"):
         n = known(state)
-        page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), lambda h: None)
+        bus = D.SimI2c()
+        page = oled.build(D.SimDisplay, bus)
         drawn = []
         while not page.refreshes:
-            text, pixels = bytes(page.text), bytes(page.fb.buffer)
+            text, ram, pixels = bytes(page.text), bytes(bus.ram), bytes(page.fb.buffer)
             h = page._half if page._half >= 0 else 0
-            if page.step(n) != oled.LINE:
+            unit = page.step(n)
+            changed = [i for i in range(1024) if bus.ram[i] != ram[i]]
+            if unit == oled.PAGE:
+                assert all(64 * h <= i < 64 * h + 64 for i in changed), (state, h)  # its 64 bytes of half page h
                 continue
+            assert not changed, (state, h)  # nothing reaches the panel but in a PAGE unit
+            if unit == oled.DRAW:
+                assert bytes(page.text) == text, (state, h)
+                drawn_px = [i for i in range(128) if page.fb.buffer[i] != pixels[i]]
+                assert all(64 * (h & 1) <= i < 64 * (h & 1) + 64 for i in drawn_px), (state, h)  # its half of fb
+                continue
+            assert unit == oled.LINE and bytes(page.fb.buffer) == pixels, (state, h)  # composed, not drawn
             cells = [i for i in range(128) if page.text[i] != text[i]]
-            changed = [i for i in range(1024) if page.fb.buffer[i] != pixels[i]]
             assert all(8 * h <= i < 8 * h + 8 for i in cells), (state, h, cells)  # half line h: cells 8h .. 8h + 7
-            assert all(64 * h <= i < 64 * h + 64 for i in changed), (state, h)  # its 64 bytes of half page h
             drawn.append(len(cells))
         assert len(drawn) == 16 and max(drawn) <= 8 and sum(drawn) > 16, (state, drawn)
 
 
 def test_the_refresh_starts_every_period_and_a_late_one_starts_again_from_now():
     n = Node(SimClock(0))
-    page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), lambda h: None, period_ms=500)
+    page = oled.StatusPage(D.SimDisplay(128, 8, D.QuietI2c()), lambda h: None, 500, oled.MOVING_PERIOD_MS)
 
     def refresh_at(ms):
         n.clock.advance_to(ms * 1000)
@@ -153,10 +162,10 @@ def test_the_refresh_starts_every_period_and_a_late_one_starts_again_from_now():
 
 def test_while_the_robot_drives_the_refresh_comes_every_moving_period():
     n = Node(SimClock(0))
-    page = oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), lambda h: None, period_ms=500,
-                           moving_period_ms=2000)
+    page = oled.StatusPage(D.SimDisplay(128, 8, D.QuietI2c()), lambda h: None, 500, 2000)
     assert (page.period_ms, page.moving_period_ms) == (500, 2000)
-    assert oled.StatusPage(D.SimDisplay(128, 64, D.QuietI2c()), None).moving_period_ms == 2000  # the default
+    built = oled.build(D.SimDisplay, D.QuietI2c())
+    assert (built.period_ms, built.moving_period_ms) == (oled.PERIOD_MS, oled.MOVING_PERIOD_MS) == (500, 2000)
 
     def refresh_at(ms):
         n.clock.advance_to(ms * 1000)
@@ -199,27 +208,38 @@ def test_the_pixels_are_those_text_draws_and_the_display_gets_them():
         f = framebuf.FrameBuffer(ref, 128, 64, framebuf.MONO_VLSB)
         for row, line in enumerate(page_text(page)):
             f.text(line, 0, 8 * row, 1)
-        assert bytes(page.fb.buffer) == bytes(ref), state
         assert bytes(bus.ram) == bytes(ref), state  # the panel: every half page arrived where it belongs
+        assert bus.picture() == bytes(ref), state  # and it lights all 64 rows
+
+
+def test_the_driver_is_one_page_high_and_the_panel_is_set_for_64_rows():
+    bus = D.SimI2c()
+    page = oled.build(D.SimDisplay, bus)
+    assert len(page.fb.buffer) == 128 and (page.fb.width, page.fb.height) == (128, 8)
+    assert bus.settings[0xA8] == 63 and bus.settings[0xDA] == 0x12  # SET_MUX_RATIO, SET_COM_PIN_CFG of a 128 x 64
+    unset = D.SimI2c()
+    D.SimDisplay(128, 8, unset)  # the driver alone: the 8 rows it was told, one text row lit
+    assert unset.settings[0xA8] == 7 and unset.settings[0xDA] == 0x02
 
 
 def test_a_half_page_is_two_writes_of_7_and_65_bytes_to_its_place():
     bus = D.SimI2c()
     page = oled.build(D.SimDisplay, bus)
-    for i in range(1024):
-        page.fb.buffer[i] = 1 + i % 255  # (no zero)
+    buf = page.fb.buffer
+    for i in range(128):
+        buf[i] = 1 + i  # (no zero)
     w, b = bus.writes, bus.bytes
-    page.show_half(11)  # page 5, columns 64..127
+    page.show_half(11)  # page 5, columns 64..127: the buffer's right half
     assert (bus.writes - w, bus.bytes - b) == (2, 7 + 65)
     want = bytearray(1024)
-    want[704:768] = page.fb.buffer[704:768]
+    want[704:768] = buf[64:128]
     assert bus.ram == want
     page.show_half(4)  # page 2, columns 0..63: right after a right half (the pointer moved on to page 6)
-    want[256:320] = page.fb.buffer[256:320]
+    want[256:320] = buf[0:64]
     assert bus.ram == want
     for h in range(16):
         page.show_half(h)
-    assert bytes(bus.ram) == bytes(page.fb.buffer)
+    assert bytes(bus.ram) == bytes(buf) * 8
 
 
 def test_no_display_no_page():

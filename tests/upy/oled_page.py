@@ -1,5 +1,5 @@
 # Run under the MicroPython unix port (MICROPYPATH: firmware, the repository root, tests/firmware): the OLED status
-# page on the real framebuf. Prints, for tests/test_oled_upy.py: the page's pixels for each known state and the
+# page on the real framebuf. Prints, for tests/test_oled_upy.py: the panel's pixels for each known state and the
 # stand-in-exercising drawing (hex), the heap the page takes, and whether step() allocates under heap_lock.
 import gc
 import micropython
@@ -9,14 +9,16 @@ import framebuf
 from oled_rig import D, KNOWN, known, refreshed, scribble
 from master import oled
 
-# heap: the display stand-in (its 1024-byte framebuffer: the driver's own on the board), then the page on it
+# heap: the display stand-in made one page high as build() makes it (its 128-byte page buffer: the driver's own on
+# the board), then the page on it
 bus = D.QuietI2c()
 gc.collect()
 free0 = gc.mem_free()
-display = D.SimDisplay(128, 64, bus)
+display = D.SimDisplay(128, 8, bus)
 gc.collect()
 free1 = gc.mem_free()
-page = oled.StatusPage(display, oled.I2cPages(bus, display.addr, display.buffer).show)
+page = oled.StatusPage(display, oled.I2cPages(bus, display.addr, display.buffer).show, oled.PERIOD_MS,
+                       oled.MOVING_PERIOD_MS)
 gc.collect()
 free2 = gc.mem_free()
 print("oled_page heap: display=%d page=%d" % (free0 - free1, free1 - free2))
@@ -41,12 +43,14 @@ def locked(page, nodes, units):
     return ok
 
 
-units = [0, 0, 0]
+units = [0, 0, 0, 0]
 ok = locked(page, [known(s) for s in KNOWN], units)
-print("oled_page alloc: %s lines=%d pages=%d nothing=%d" % ("ok" if ok else "ALLOCATES", units[1], units[2],
-                                                             units[0]))
+print("oled_page alloc: %s lines=%d pages=%d draws=%d nothing=%d" % ("ok" if ok else "ALLOCATES", units[1],
+                                                                      units[2], units[3], units[0]))
 
 for state in KNOWN:
-    print("oled_page pixels %s: %s" % (state, binascii.hexlify(refreshed(known(state)).fb.buffer).decode()))
+    panel = D.SimI2c()
+    refreshed(known(state), panel)
+    print("oled_page pixels %s: %s" % (state, binascii.hexlify(panel.ram).decode()))
 print("oled_page scribble: %s" % binascii.hexlify(scribble(framebuf)).decode())
 
