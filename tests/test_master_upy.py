@@ -108,6 +108,8 @@ def _figures(what, title):
                                 ("modules + node + MAX_POINTS-vertex path goal", "used_built", "float_bytes_built"),
                                 ("peak while following it", "used_peak", "float_bytes")):
         print("  %s: %d (%d) -> %.0f" % (label, fig[used], fig[floats], (fig[used] - fig[floats]) / scale))
+    print("  cross-check, the qstr pools computed for the board (%d names: %d B) instead of the run's (%d B "
+          "scaled): %d" % (fig["names"], fig["board_pool_bytes"], fig["unix_pool_bytes"], fig["board_bytes_pools"]))
     return fig
 
 
@@ -123,10 +125,15 @@ def wired():
     return _figures("node-wired", "whole master, no Wi-Fi, no display")
 
 
-# The master with Wi-Fi and the OLED, measured (docs/memory.md, "Master with the host link and the OLED"): about
-# 32.6 KB at board scale by the 1.55 rule, against the 18 KB goal and the ~30-35 KB the board has free after boot.
-# Held here so it does not grow while it is cut down; the goal stays a strict expected failure until it is met.
-WIFI_OLED_BOUND = 33 * 1024
+# The master with Wi-Fi and the OLED, measured (docs/memory.md, "Master"): about 30.7 KB at board scale by the 1.55
+# rule (28.3 KB with the qstr pools computed for the board), against the 18 KB goal and the ~30-35 KB the board has
+# free after boot. Held here so it does not grow while it is cut down; the goal stays a strict expected failure
+# until it is met.
+WIFI_OLED_BOUND = 31 * 1024
+# The board's qstr pools hold 20 + 40 + 80 + 160 + 320 = 620 names; the 621st takes a pool of 640 entries (4.5 KB,
+# romfs.board_qstr_pools). The count here is the unix port's, which overstates the board's by the names the
+# ESP8266 firmware has built in and the unix port has not (about 40: docs/memory.md): a margin, not a target.
+POOL_ROOM = 620
 
 
 def test_the_whole_master_with_a_path_goal_loads_runs_and_stays_under_its_bound(figures):
@@ -137,7 +144,12 @@ def test_the_whole_master_with_a_path_goal_loads_runs_and_stays_under_its_bound(
     assert fig["board_bytes"] <= WIFI_OLED_BOUND, fig
 
 
-@pytest.mark.xfail(strict=True, reason="the master with Wi-Fi and the OLED needs about 32.6 KB at board scale, over "
+def test_the_masters_names_fit_the_qstr_pools_the_board_makes_before_its_640_entry_one(figures, wired):
+    assert figures["names"] <= POOL_ROOM and wired["names"] < figures["names"], (figures["names"], wired["names"])
+    assert figures["board_pool_bytes"] == romfs.board_qstr_pools(POOL_ROOM) == 4496
+
+
+@pytest.mark.xfail(strict=True, reason="the master with Wi-Fi and the OLED needs about 30.7 KB at board scale, over "
                                        "the 18 KB goal (docs/memory.md): to be cut down")
 def test_the_whole_master_with_wifi_and_the_oled_uses_at_most_18_kb_at_board_scale(figures):
     assert figures["board_bytes"] <= romfs.BUDGET

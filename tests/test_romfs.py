@@ -83,5 +83,8 @@ def test_the_whole_slave_from_the_image_uses_at_most_18_kb_at_board_scale():
           "uncollected low water (unix port, the image's %d bytes left out); %d at board scale (/%.2f) against %d"
           % (fig["used_built"], fig["used_peak"], fig["float_bytes"], fig["low_water"], fig["image_heap"],
              fig["board_bytes"], romfs.UNIX_PER_BOARD, romfs.BUDGET))
+    print("  cross-check, the qstr pools computed for the board (%d names: %d B) instead of the run's (%d B scaled): "
+          "%d" % (fig["names"], fig["board_pool_bytes"], fig["unix_pool_bytes"], fig["board_bytes_pools"]))
     assert used <= romfs.BUDGET * romfs.UNIX_PER_BOARD
     assert fig["board_bytes"] <= romfs.BUDGET
+    assert fig["names"] <= 620  # the board's pools' room before a 640-entry one (tests/test_master_upy.py, POOL_ROOM)

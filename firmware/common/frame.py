@@ -78,7 +78,7 @@ def crc16(data):
     return lo | hi << 8
 
 
-def encode(msg_id, seq, payload, n, schema, out, flags, tail=0):
+def encode(msg_id, seq, payload, n, schema, out, flags, tail):
     """Frame payload[0:n] into out (a bytearray of MAX_WIRE or more): 0x00 | COBS(body) | 0x00. Returns the length.
     payload None: it is already in place at out[PAYLOAD_AT:] (what Encoder does: struct.pack_into there, no copy).
     tail: bytes already in place after the payload that the CRC covers too (an authenticated frame's trailer).

@@ -143,7 +143,7 @@ class Encoder:
         self._views = {}  # wire length -> a view of the buffer: made once per length, as slicing allocates
 
     def finish(self, msg_id, flags=0):
-        w = frame.encode(msg_id, self.seq, None, SIZES[msg_id], SCHEMAS[msg_id], self._out, flags)
+        w = frame.encode(msg_id, self.seq, None, SIZES[msg_id], SCHEMAS[msg_id], self._out, flags, 0)
         self.seq = (self.seq + 1) & 0xFF
         v = self._views.get(w)
         if v is None:  # a message's wire length is fixed (size + 9), so this happens once per message type

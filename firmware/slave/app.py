@@ -11,7 +11,7 @@ from slave.quadrature import QuadratureDecoder
 from slave.speed import MovingAverage, TrackingLoop
 
 
-def build(hw, overrides=None):
+def build(hw, overrides):
     cfg = config_mod.merged(overrides)
     # Motors first: both are off before an encoder or timer exists.
     motor_l = Motor(hw["pwm_l"], hw["dir_l"], None, cfg["deadzone_comp"], False)

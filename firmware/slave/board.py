@@ -82,7 +82,7 @@ def start(uart, outputs):
     return SlaveNode(uart, time, build, Store(os, "slave.json"))
 
 
-def serve(node, passes=None):
+def serve(node, passes):
     """The main loop: node.poll() as often as the CPU allows, forever (passes None) or `passes` times (tests)."""
     if passes is None:
         while True:
@@ -118,7 +118,7 @@ def run():
             # costing encoder counts at speed.
             gc.collect()
             gc.threshold(-1)
-            serve(node)
+            serve(node, None)
         except (Exception, KeyboardInterrupt):
             halt(outputs)
             time.sleep_ms(_RETRY_MS)

@@ -167,7 +167,7 @@ class SlaveNode:
 
     # the wire -------------------------------------------------------------------------------------------------
 
-    def _send(self, msg_id, values, flags=0):
+    def _send(self, msg_id, values, flags):
         self.uart.write(self.tx.encode(msg_id, values, flags))
 
     def _ack(self, msg_id, seq, result):
@@ -223,12 +223,12 @@ class SlaveNode:
             if side > 1:
                 return M.BAD_ARG
             e4 = self.gains_e4["lr"[side]]
-            self._send(M.GAINS, (side, e4[0], e4[1], e4[2]))
+            self._send(M.GAINS, (side, e4[0], e4[1], e4[2]), 0)
             return None
         if msg_id == M.SET_CONFIG:
             return self._set_config(v)
         if msg_id == M.GET_CONFIG:
-            self._send(M.CONFIG, self._config_values())
+            self._send(M.CONFIG, self._config_values(), 0)
             return None
         return M.UNSUPPORTED
 

@@ -24,7 +24,7 @@ _IMPOSSIBLE = const(3)
 class QuadratureDecoder:
     """Counts one encoder. `count` (signed, in counts of this mode) and `missed` only ever grow from the handlers."""
 
-    def __init__(self, pin_a, pin_b, port, addr, bit_a, bit_b, mode=X1, hard=False):
+    def __init__(self, pin_a, pin_b, port, addr, bit_a, bit_b, mode, hard):
         if mode != X4 and mode != X2 and mode != X1:  # (no tuple to test against: it would sit in RAM)
             raise ValueError("decode mode must be 4, 2 or 1")
         self.mode = mode

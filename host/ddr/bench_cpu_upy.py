@@ -212,7 +212,7 @@ def node_paths(out):
     for name, msg_id, values in (("ERROR", M.ERROR, (2, 0, 1)),
                                  ("GAINS", M.GAINS, (0, 519000, 8650000, 300000)),
                                  ("CONFIG", M.CONFIG, (1, 0, 2, 100, 2, 300, 1023, 0))):
-        out["tx_" + name] = call(node._send, (msg_id, values))
+        out["tx_" + name] = call(node._send, (msg_id, values, 0))
     # received: bytes that end no frame, then whole frames (their bytes and any reply taken out)
     junk = b"\x55" * 200
     out["rx_byte"] = rx_cost(node, uart, junk, len(junk), 0)
@@ -688,7 +688,7 @@ def host_paths(out, node):
 
     out["master_host_auth"] = best(checks, 500)
     buf = bytearray(frame.MAX_WIRE)
-    w = frame.encode(H.STREAM, 7, bytes((0,)), 1, M.SCHEMAS[H.STREAM], buf, 0)
+    w = frame.encode(H.STREAM, 7, bytes((0,)), 1, M.SCHEMAS[H.STREAM], buf, 0, 0)
     stream = bytes(buf[:w])
     feed = c.parser.feed
 

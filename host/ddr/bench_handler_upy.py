@@ -41,7 +41,7 @@ def decoders():
             port = GpioPort()
             pa = SimPin(port, 4)
             pb = SimPin(port, 5)
-            dec = QuadratureDecoder(pa, pb, port.regs, 0, 4, 5, mode)
+            dec = QuadratureDecoder(pa, pb, port.regs, 0, 4, 5, mode, False)
             dec.hint = hint
             yield mode, path, port, pa, dec
 

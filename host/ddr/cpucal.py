@@ -31,7 +31,7 @@ STORE_SAVE_US = {"central": 40000.0, "pessimistic": 80000.0}
 # bit times) was assumed at, ~365 kHz (3.4 ms, START/STOP and the byte loop included) central and ~250 kHz (5.0 ms)
 # pessimistic, give 1.82 and 2.68 ms. No callback runs meanwhile (the C loop never returns to the VM).
 OLED_PAGE_I2C_US = {"central": 1820.0, "pessimistic": 2680.0}
-HEAPSIZE = "256k"
+HEAPSIZE = "320k"
 
 
 def firmware_digest(root=ROOT):

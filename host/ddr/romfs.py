@@ -75,10 +75,14 @@ def manifest(board="slave"):
     return tuple(files)
 
 
-def stage(board, into, march=BOARD_ARCH):
+ROM = "/rom/"  # where the board mounts the image (and so each module's __file__: "/rom/master/oled.mpy")
+
+
+def stage(board, into, march=BOARD_ARCH, mount=None):
     """Compile the manifest's .py files to .mpy under `into` (other files as they are); returns the pairs that
-    belong on the filesystem instead. Each .mpy names its destination as its source, so the image does not depend
-    on where the tree is checked out."""
+    belong on the filesystem instead. Each .mpy names its destination as its source (under `mount`, where the
+    image is mounted, as the file the board will import: then the source name and the module's __file__ are one
+    qstr, not two), so the image does not depend on where the tree is checked out."""
     mpy_cross = tool("mpy-cross")
     fs_files = []
     for src, dst in manifest(board):
@@ -89,7 +93,8 @@ def stage(board, into, march=BOARD_ARCH):
         out.parent.mkdir(parents=True, exist_ok=True)
         if dst.endswith(".py"):
             out = out.with_suffix(".mpy")
-            _run([mpy_cross, "-march=" + march, "-s", dst, "-o", str(out), str(FIRMWARE / src)], "mpy-cross on " + src)
+            name = dst if mount is None else mount + dst[:-3] + ".mpy"
+            _run([mpy_cross, "-march=" + march, "-s", name, "-o", str(out), str(FIRMWARE / src)], "mpy-cross on " + src)
         else:
             shutil.copyfile(FIRMWARE / src, out)
     return fs_files
@@ -103,7 +108,7 @@ def build(board="slave", out_dir=BUILD, march=BOARD_ARCH):
     image = out_dir / (board + ".romfs")
     fs_dir = out_dir / (board + "-fs")
     with tempfile.TemporaryDirectory(prefix="ddr-romfs-") as tmp:
-        fs_files = stage(board, tmp, march)
+        fs_files = stage(board, tmp, march, ROM)
         entries = sorted((p.relative_to(tmp).as_posix(), p.stat().st_size) for p in Path(tmp).rglob("*") if p.is_file())
         # --no-mpy: the stage holds .mpy files only, and mpremote must compile nothing itself (it omits -march)
         _run([tool("mpremote"), "romfs", "--no-mpy", "-o", str(image), "build", tmp], "mpremote romfs build")
@@ -140,6 +145,53 @@ def frozen_manifest(board="slave", where=BUILD):
 
 
 UNIX_BLOCK_BYTES = 32  # a GC block on the 64-bit unix port (4 words); a boxed float takes one
+
+# The board's qstr pools, computed rather than scaled (docs/memory.md, "The qstr pools"): py/qstr.c's qstr_add()
+# makes a pool twice the size of the last one when that is full, and the last static pool (the frozen modules',
+# mp_qstr_frozen_const_pool) says 10 entries whatever it holds (tools/mpy-tool.py: qstr_pool_alloc = min(len, 10)),
+# so a program's first name takes a pool of 20, then 40, 80, 160, 320, 640 ... Nothing before main.py interns a
+# name on the ESP8266 build. An entry is a pointer, a 2-byte hash (MICROPY_QSTR_BYTES_IN_HASH at the port's
+# EXTRA_FEATURES level) and a 1-byte length; a pool adds a 24-byte header (py/qstr.h qstr_pool_t); GC blocks are 16
+# bytes. A name read from a ROMFS .mpy keeps its characters in flash.
+BOARD_QSTR_FIRST_POOL = 20
+BOARD_QSTR_ENTRY_BYTES = 4 + 2 + 1
+BOARD_QSTR_POOL_HEADER = 24
+BOARD_BLOCK_BYTES = 16
+
+
+def board_qstr_pools(names):
+    """Bytes of the board's qstr pools once `names` names are interned (0 for none)."""
+    total, alloc, room = 0, BOARD_QSTR_FIRST_POOL, 0
+    while room < names:
+        total += -(-(BOARD_QSTR_POOL_HEADER + BOARD_QSTR_ENTRY_BYTES * alloc) // BOARD_BLOCK_BYTES) * BOARD_BLOCK_BYTES
+        room += alloc
+        alloc *= 2
+    return total
+
+
+def _qstrs(out, label):
+    """(names, pool bytes without their characters) from micropython.qstr_info()'s line after `label`, or None."""
+    lines = out.splitlines()
+    if label not in lines:
+        return None
+    i = lines.index(label) + 1
+    f = dict(kv.split("=") for kv in lines[i].split(":", 1)[1].replace(",", " ").split())
+    return int(f["n_qstr"]), int(f["n_total_bytes"]) - int(f["n_str_data_bytes"])
+
+
+def firmware_names(board, image, modules):
+    """How many names the firmware interns when `modules` (from its image; board.py's and main.py's names too) are
+    imported into an interpreter that has interned almost nothing of its own (tests/upy/romfs_modules.py): as on the
+    board, where the first name interned is the firmware's. An overestimate by the names the ESP8266 firmware has
+    built in and the unix port has not (its network module, SoftI2C, the frozen ssd1306: about 40, docs/memory.md)."""
+    if not modules:
+        return 0
+    out = _run([tool("micropython"), "-X", "heapsize=%d" % MEASURE_HEAPSIZE, str(UPY / "romfs_modules.py"),
+                str(image)] + list(modules) + ["%s.board" % board],
+               "the firmware's names from its image", dict(os.environ, MICROPYPATH=str(UPY)))
+    counts = [int(ln.split("n_qstr=")[1].split(",")[0]) for ln in out.splitlines() if ln.startswith("qstr pool:")]
+    # + "main.py", the file the board compiles first (its other names are board.py's or built in)
+    return counts[-1] - counts[0] + 1
 
 
 def _live_floats(out, script="heap_slave", when=""):
@@ -181,6 +233,9 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
         env = dict(os.environ, MICROPYPATH=":".join(path))
         out = _run([tool("micropython"), "-X", "heapsize=%d" % heapsize, str(UPY / (script + ".py")), what] + args,
                    "the %s %s heap run from %s at heapsize %d" % (board, what, deploy, heapsize), env)
+        loaded = [ln.split()[2] for ln in out.splitlines() if ln.startswith(script + " module ")]
+        names = firmware_names(board, args[0], [m for m in loaded if not m.endswith(".board")]) \
+            if deploy == "romfs" else 0
     line = [s for s in out.splitlines() if s.startswith("%s %s: ok;" % (script, what))]
     if not line:
         raise DdrError("the %s %s heap run from %s printed no figures: %s" % (board, what, deploy, out.strip()[-200:]))
@@ -191,6 +246,16 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
             figures["float_bytes_" + when] = _live_floats(out, script, " " + when) * UNIX_BLOCK_BYTES
     used = max(figures["used_built"], figures["used_peak"]) - figures["float_bytes"]
     figures["board_bytes"] = int(round(used / UNIX_PER_BOARD))
+    # the cross-check with the qstr pools computed for the board instead of scaled from the run's (whose first pools
+    # hold the harness's own names, and whose doublings fall elsewhere)
+    # (the loader interns every name of a module's qstr table at import: running interns none of the firmware's)
+    base, end = _qstrs(out, script + " qstr base:"), _qstrs(out, script + " qstr end:")
+    if base and end and names:
+        figures["names"] = names
+        figures["unix_pool_bytes"] = end[1] - base[1]
+        figures["board_pool_bytes"] = board_qstr_pools(names)
+        figures["board_bytes_pools"] = int(round((used - figures["unix_pool_bytes"]) / UNIX_PER_BOARD)) + \
+            figures["board_pool_bytes"]
     return figures
 
 

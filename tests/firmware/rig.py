@@ -11,5 +11,5 @@ def decoder(mode, state=0):
     pin_a = SimPin(port, BIT_A)
     pin_b = SimPin(port, BIT_B)
     drv = IdealEncoderDriver(port, pin_a, pin_b, state)
-    dec = QuadratureDecoder(pin_a, pin_b, port.regs, 0, BIT_A, BIT_B, mode)
+    dec = QuadratureDecoder(pin_a, pin_b, port.regs, 0, BIT_A, BIT_B, mode, False)
     return dec, drv

@@ -107,11 +107,11 @@ def test_unknown_id_wrong_length_and_version_are_counted():
     e = M.Encoder()
     out = bytearray(frame.MAX_WIRE)
     p, got = collector()
-    n = frame.encode(0x7E, 0, b"\x01", 1, 0, out, 0)
+    n = frame.encode(0x7E, 0, b"\x01", 1, 0, out, 0, 0)
     p.feed(out[:n])
-    n = frame.encode(M.ESTOP, 0, b"\x01\x02", 2, M.SCHEMAS[M.ESTOP], out, 0)
+    n = frame.encode(M.ESTOP, 0, b"\x01\x02", 2, M.SCHEMAS[M.ESTOP], out, 0, 0)
     p.feed(out[:n])
-    n = frame.encode(M.ESTOP, 0, b"\x01", 1, M.SCHEMAS[M.ESTOP], out, frame.FLAG_AUTH)
+    n = frame.encode(M.ESTOP, 0, b"\x01", 1, M.SCHEMAS[M.ESTOP], out, frame.FLAG_AUTH, 0)
     p.feed(out[:n])
     assert not got
     assert p.unknown_id == 1 and p.bad_len == 1 and p.bad_version == 1

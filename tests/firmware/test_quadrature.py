@@ -117,7 +117,7 @@ def test_irq_registration_matches_the_mode():
     for mode, a_trig, b_trig in ((X4, 3, 3), (X2, 3, 0), (X1, 1, 0)):
         pa = SimPin(port, 4)
         pb = SimPin(port, 5)
-        QuadratureDecoder(pa, pb, port.regs, 0, 4, 5, mode)
+        QuadratureDecoder(pa, pb, port.regs, 0, 4, 5, mode, False)
         assert pa.trigger == a_trig and pb.trigger == b_trig, mode
         assert pa.handler is not None
         assert (pb.handler is not None) == (mode == X4)
@@ -126,7 +126,7 @@ def test_irq_registration_matches_the_mode():
 def test_bad_mode_raises():
     port = GpioPort()
     try:
-        QuadratureDecoder(SimPin(port, 4), SimPin(port, 5), port.regs, 0, 4, 5, 3)
+        QuadratureDecoder(SimPin(port, 4), SimPin(port, 5), port.regs, 0, 4, 5, 3, False)
     except ValueError:
         return
     raise AssertionError("mode 3 accepted")

@@ -160,6 +160,7 @@ def test_a_path_is_checked_before_it_moves_and_then_driven_to_its_end(robot):
             break
     assert r.node.goals_done == 1
     assert abs(r.x - 0.7) < 0.02 and abs(r.y - 0.3) < 0.02
+    c.heartbeats(0.2)  # (a POSE sent since the goal ended: the stream is 10 Hz)
     poses = c.of(H.POSE)
     last = poses[-1].fields()
     assert abs(last["x_mm"] - 700) < 20 and last["mode"] == mnode.ARMED

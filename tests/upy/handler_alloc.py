@@ -12,7 +12,7 @@ def exercise(mode):
     port = GpioPort()
     pa = SimPin(port, 4)
     pb = SimPin(port, 5)
-    dec = QuadratureDecoder(pa, pb, port.regs, 0, 4, 5, mode)
+    dec = QuadratureDecoder(pa, pb, port.regs, 0, 4, 5, mode, False)
     # port values for a forward cycle, a backward cycle, and a skipped state (impossible transition)
     seq = array("i", [((s >> 1) << 4) | ((s & 1) << 5) for s in FORWARD + (0, 1, 3, 2) + (0, 3)])
     regs = port.regs

@@ -28,9 +28,6 @@ import sys
 import board_fakes as F
 from sim import oled_display as D  # the SSD1306 and its bus (on the board: the frozen driver, and machine's C)
 
-# master/board.py is imported as on the board (its module's objects count) but not run: `machine`, which it imports,
-# is C on the board (no heap); here the fakes' module stands in for it, registered before the baseline.
-sys.modules["machine"] = F
 
 FIRMWARE = ("master", "common")
 RUN_TICKS = 250  # 5 s of the goal at 50 Hz
@@ -194,6 +191,7 @@ def firmware_modules(image):
             n += 1
             where = getattr(sys.modules[name], "__file__", "")
             assert not image or where.startswith("/rom/"), (name, where)  # every firmware module came from /rom
+            print("heap_master module " + name)  # (the host counts the names these intern: romfs.firmware_names)
     return n
 
 
@@ -206,6 +204,8 @@ def node_run(image, wired=False):
     free_start = gc.mem_free()
     rom, image_heap = mount(image) if image else (None, 0)
     free0 = gc.mem_free()
+    print("heap_master qstr base:")  # (the qstr pools then: the host takes their growth out, docs/memory.md)
+    micropython.qstr_info()
     if image:
         import vfs
 
@@ -247,7 +247,7 @@ def node_run(image, wired=False):
     if not wired:
         assert node.host.clients == 1 and node.oled.refreshes > 0
         stream = bytearray(frame.MAX_WIRE)
-        w = frame.encode(0x43, 0, bytes((10,)), 1, M.SCHEMAS[0x43], stream, 0)  # STREAM (host_messages)
+        w = frame.encode(0x43, 0, bytes((10,)), 1, M.SCHEMAS[0x43], stream, 0, 0)  # STREAM (host_messages)
         client.feed(bytes(stream[:w]))  # the client asks for 10 Hz telemetry (its frames are the helper's)
         stream = None
         t = run_ms(node, slave, clock, t, t + 100)
@@ -292,6 +292,8 @@ def node_run(image, wired=False):
     print("heap_master layout:")
     micropython.mem_info(1)
     print("heap_master layout end")
+    print("heap_master qstr end:")
+    micropython.qstr_info()
     print("heap_master node%s: ok; heap_total=%d free_start=%d image_heap=%d free0=%d helper=%d used_modules=%d "
           "used_node=%d used_path=%d used_built=%d used_peak=%d used_end=%d low_water=%d ticks=%d modules=%d "
           "path_n=%d" % ("-wired" if wired else "", heap_total, free_start, image_heap, free0, helper, used_modules, used_node, used_path,
@@ -450,7 +452,7 @@ def passes_run():
     t = run_ms(node, slave, clock, 0, 400)
     assert node.mode == N.IDLE, node.mode
     stream = bytearray(frame.MAX_WIRE)
-    client.feed(bytes(stream[:frame.encode(H.STREAM, 0, bytes((10,)), 1, M.SCHEMAS[H.STREAM], stream, 0)]))
+    client.feed(bytes(stream[:frame.encode(H.STREAM, 0, bytes((10,)), 1, M.SCHEMAS[H.STREAM], stream, 0, 0)]))
     t = run_ms(node, slave, clock, t, t + 1100)  # every frame the client gets sent once (each length's view made)
     assert node.host.conns[0].rate_hz == 10
     w0, p0 = client.written, i2c.writes

@@ -6,7 +6,9 @@
 #   without it the firmware comes from MICROPYPATH (.mpy or .py files).
 # Output: "heap_slave MODE: ok; key=value ..." in bytes of the unix port's heap (gc.mem_free differences after
 # gc.collect, from `free0`, the baseline just before the firmware loads). The script itself allocates nothing after
-# the baseline but the objects the board would have too (pins, PWM, the UART and its 256-byte buffer).
+# the baseline but the objects the board would have in its heap too (PWM, the UART and its 256-byte buffer, the
+# hardware dict); the pins, the registers and the clock are static C objects there: their stand-ins come before it.
+# slave/board.py is imported (main.py does) but not run: it needs the board.
 import gc
 import micropython
 import sys
@@ -72,7 +74,17 @@ def main(whole, image):
     heap_total = gc.mem_free() + gc.mem_alloc()
     free_start = gc.mem_free()
     rom, image_heap = mount(image) if image else (None, 0)
+    # the clock, the GPIO registers and the pins are static on the board (`time`, machine.mem32, machine.Pin(n)
+    # returns its pin's C object): their stand-ins are made before the baseline
+    clock = F.Clock((1 << 30) - 5000000)
+    regs = F.port()
+    pins = {}
+    for n in (0, 2, 4, 5, 12, 14):  # (slave/pins.py's: checked below)
+        pins[n] = F.Pin(regs, n)
+    gc.collect()
     free0 = gc.mem_free()
+    print("heap_slave qstr base:")  # (the qstr pools then: the host takes their growth out, docs/memory.md)
+    micropython.qstr_info()
     if image:
         import vfs
 
@@ -83,18 +95,16 @@ def main(whole, image):
 
     from slave import app, pins as P
 
-    clock = F.Clock((1 << 30) - 5000000)
-    regs = F.port()
-    hw = {
+    hw = {  # as board.hardware() builds it (the PWM objects are the port's, in the heap there too)
         "clock": clock,
         "port": regs,
         "addr": 0,
-        "enc_l": (F.Pin(regs, P.ENC_L_A), F.Pin(regs, P.ENC_L_B), P.ENC_L_A, P.ENC_L_B),
-        "enc_r": (F.Pin(regs, P.ENC_R_A), F.Pin(regs, P.ENC_R_B), P.ENC_R_A, P.ENC_R_B),
+        "enc_l": (pins[P.ENC_L_A], pins[P.ENC_L_B], P.ENC_L_A, P.ENC_L_B),
+        "enc_r": (pins[P.ENC_R_A], pins[P.ENC_R_B], P.ENC_R_A, P.ENC_R_B),
         "pwm_l": F.PWM(),
         "pwm_r": F.PWM(),
-        "dir_l": F.Pin(regs, P.DIR_L),
-        "dir_r": F.Pin(regs, P.DIR_R),
+        "dir_l": pins[P.DIR_L],
+        "dir_r": pins[P.DIR_R],
         "hard": P.HARD_IRQ,
     }
     uart = FakeUart()
@@ -103,6 +113,7 @@ def main(whole, image):
         from common import messages as M
         from slave.node import SlaveNode
         from slave.store import Store
+        from slave import board  # noqa: F401  (main.py imports it: board.run() builds all this on the board)
 
         SlaveNode.reraise = True  # a MemoryError must fail the run, not turn into FAILSAFE
         try:
@@ -116,7 +127,7 @@ def main(whole, image):
         uart.queue(host.encode(M.SET_MODE, (M.ARMED, 0), 1))  # ACK_REQ: mode changes must ask for an ACK
         poll = node.poll
     else:
-        loop = app.build(hw)
+        loop = app.build(hw, None)
         loop.set_setpoints(20.0, -20.0)
         poll = loop.poll
     gc.collect()
@@ -162,11 +173,14 @@ def main(whole, image):
             modules += 1
             where = getattr(sys.modules[name], "__file__", "")
             assert not image or where.startswith("/rom/"), (name, where)  # every firmware module came from /rom
+            print("heap_slave module " + name)  # (the host counts the names these intern: romfs.firmware_names)
     # the heap's block map (one letter a block, F a float): the host counts the floats still alive, which the
     # 64-bit port boxes on the heap and the ESP8266 keeps inside the object (REPR_C): no heap there
     print("heap_slave layout:")
     micropython.mem_info(1)
     print("heap_slave layout end")
+    print("heap_slave qstr end:")
+    micropython.qstr_info()
     print("heap_slave %s: ok; heap_total=%d free_start=%d image_heap=%d free0=%d used_built=%d used_peak=%d "
           "used_end=%d low_water=%d ticks=%d modules=%d"
           % ("node" if whole else "loop", heap_total, free_start, image_heap, free0, used_built,

@@ -118,7 +118,7 @@ def wifi():
     def ask_stream():
         read()
         out = bytearray(frame.MAX_WIRE)
-        client[0].write(out[:frame.encode(H.STREAM, 0, bytes((10,)), 1, M.SCHEMAS[H.STREAM], out, 0)])
+        client[0].write(out[:frame.encode(H.STREAM, 0, bytes((10,)), 1, M.SCHEMAS[H.STREAM], out, 0, 0)])
 
     run(2100000, events=[(500000, connect), (1000000, ask_stream), (2000000, read)])
     log = world.log
