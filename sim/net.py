@@ -24,7 +24,9 @@ class TcpConn:
         except OSError:
             return 0
 
-    def write(self, data):
+    def write(self, data, n=None):  # (lwIP's stream write: write(buf) or write(buf, max_len))
+        if n is not None:
+            data = memoryview(data)[:n]
         try:
             return self.sock.send(data, _NOSIGNAL)  # a closed peer is an OSError here, never a SIGPIPE
         except (BlockingIOError, InterruptedError):
@@ -89,7 +91,9 @@ class MemConn:
         del self.to_board[:n]
         return n
 
-    def write(self, data):
+    def write(self, data, n=None):
+        if n is not None:
+            data = memoryview(data)[:n]
         if self.closed_by_board:
             raise OSError(errno.EBADF, "closed")
         if self.closed_by_client:

@@ -212,7 +212,10 @@ class SimUart:
         k = self.rx.waiting() if n < 0 else min(n, self.rx.waiting())
         return self.rx.take(k) if k else None
 
-    def write(self, data):
+    def write(self, data, n=None):
+        """The board's UART.write(buf[, max_len])."""
+        if n is not None:
+            data = bytes(memoryview(data)[:n])
         if len(data) > 3:
             self.writes.append(data[3])
         self.tx.send(data, self.clock.now_us)

@@ -15,8 +15,8 @@
 #   return none (ticks and GPIO_IN stay below 2**30) and the firmware masks what it computes from them; an encoder
 #   count passes 2**30 after about a day at top speed. Nor the VM's frames for functions with more than 11 words
 #   of state: taken from the heap and given back on every call, with or without the lock (on the board too).
-# - Allowed: passes that handle an operator's command (SET_MODE, ESTOP, gains, config) or send the first frame of
-#   a length (messages.Encoder makes that view once), and the KNOWN ones below, until they are fixed.
+# - Allowed: passes that handle an operator's command (SET_MODE, ESTOP, gains, config), and the KNOWN ones below,
+#   until they are fixed.
 import os
 import re
 import subprocess
@@ -30,11 +30,10 @@ MAIN = str(ROOT / "firmware/slave/main.py")
 SCRIPT = str(ROOT / "tests/upy/board_run.py")
 HEAPSIZE = "480k"  # the script keeps two boots' worth of state and its own census (not a board figure)
 COMMANDS = {M.SET_MODE, M.ESTOP, M.SET_GAINS, M.GET_GAINS, M.SET_CONFIG, M.GET_CONFIG}
-# Passes that still allocate on the board, in node.py: LINK_STATS (1 Hz) and ERROR (at most 2 Hz) hand their
-# fields to Encoder.encode as a tuple (and a star-args call) where HEARTBEAT and TELEMETRY are packed in place;
-# the watchdog's entry into FAILSAFE runs _motors_off(), which makes a new list for the setpoints. The test fails
-# once one of them no longer allocates, so that it comes off this list.
-KNOWN = ("LINK_STATS", "ERROR")
+# Passes that still allocate on the board, and why (none since the encoders send with write(buf, n): LINK_STATS
+# and ERROR, the last two, made their frame's view then). The test fails once one of them no longer allocates, so
+# that it comes off this list.
+KNOWN = ()  # type: tuple
 
 
 def known(mode, after, tx):
@@ -45,6 +44,8 @@ def known(mode, after, tx):
     if after == "FAILSAFE" and mode != after:
         return "enter FAILSAFE"
     return None
+
+
 NAMES = {name: i for i, name in enumerate(protocol.SLAVE_MODES)}
 
 
@@ -116,24 +117,19 @@ def test_every_main_loop_pass_is_allocation_free_in_every_mode(tmp_path):
     floats = Counter()  # float-only passes, by mode
     commands = []
     seen_known = set()
-    lengths = set()  # frames sent so far, by id: the first of each length makes its memoryview once
     failures = []
     for i, r in enumerate(records):
         k, _, mode, after, tick, rx, tx = r.groups()
         rx = [int(x) for x in rx.split(",") if x]
         tx = [int(x) for x in tx.split(",") if x]
         diff = changes(dumps[2 * i], dumps[2 * i + 1])
-        first = [t for t in tx if M.SIZES[t] not in lengths]
-        lengths.update(M.SIZES[t] for t in tx)
         made = Counter(kind for (was, kind), n in diff.items() for _ in range(n) if was == "." and kind != "=")
         if not diff or set(diff) == {(".", "F")}:
             floats[mode] += 1
         elif COMMANDS.intersection(rx):
             commands.append((mode, rx, dict(made)))
-        elif known(mode, after, tx):
+        elif known(mode, after, tx) in KNOWN:
             seen_known.add(known(mode, after, tx))
-        elif first and set(made) <= {"F", "h"}:
-            pass  # the first frame of its length: Encoder makes its view (and its dict of views grows)
         else:
             failures.append("pass %s (%s -> %s, tick %s, rx %s, tx %s): %s" % (k, mode, after, tick, rx, tx, dict(diff)))
     assert not failures, "\n".join(failures[:20])

@@ -131,23 +131,37 @@ def unpack(msg_id, body):
 
 
 class Encoder:
-    """One sender: its sequence counter and preallocated buffers. encode() returns a memoryview of the wire bytes,
-    valid until the next call. The allocation-free way (the slave's telemetry): struct.pack_into the payload into
-    `payload` yourself, then finish(msg_id)."""
+    """One sender: its sequence counter and preallocated buffers. The boards send with send(stream, ...): the frame
+    goes from this buffer to the stream's write(buf, n) (a UART's or a socket's), with no view of it made. The
+    allocation-free way (the slave's telemetry): struct.pack_into the payload into `payload` yourself, then send it
+    with values None. The host tools' way: encode() returns a memoryview of the wire bytes, valid until the next
+    call."""
 
     def __init__(self):
         self.seq = 0
         self._out = bytearray(frame.MAX_WIRE)
         # the payload is packed straight into its place in the frame, so encoding copies nothing
         self.payload = memoryview(self._out)[frame.PAYLOAD_AT:frame.PAYLOAD_AT + frame.MAX_PAYLOAD]
-        self._views = {}  # wire length -> a view of the buffer: made once per length, as slicing allocates
+        self._views = None  # (finish's: wire length -> a view of the buffer, made once per length)
+
+    def send(self, stream, msg_id, values, flags):
+        """Frame msg_id (its `values` packed first, or None: `payload` holds them) and write it to `stream`. Returns
+        True when the stream took the whole frame."""
+        if values is not None:
+            struct.pack_into(FORMATS[msg_id], self.payload, 0, *values)
+        n = frame.encode(msg_id, self.seq, None, SIZES[msg_id], SCHEMAS[msg_id], self._out, flags, 0)
+        self.seq = (self.seq + 1) & 0xFF
+        return stream.write(self._out, n) == n
 
     def finish(self, msg_id, flags=0):
         w = frame.encode(msg_id, self.seq, None, SIZES[msg_id], SCHEMAS[msg_id], self._out, flags, 0)
         self.seq = (self.seq + 1) & 0xFF
-        v = self._views.get(w)
+        views = self._views
+        if views is None:
+            views = self._views = {}
+        v = views.get(w)
         if v is None:  # a message's wire length is fixed (size + 9), so this happens once per message type
-            v = self._views[w] = memoryview(self._out)[:w]
+            v = views[w] = memoryview(self._out)[:w]
         return v
 
     def encode(self, msg_id, values, flags=0):

@@ -208,7 +208,7 @@ class HostLink:
                 tx = c.tx
                 struct.pack_into(_HB_FMT, tx.payload, 0, clock.ticks_diff(now, node._t0) & 0x3FFFFFFF, node.mode,
                                  node.fault, 0)
-                self._write(c, tx.finish(M.HEARTBEAT))
+                self._send(c, M.HEARTBEAT, None)
             if stats and c.rate_hz:
                 self._send_stats(c)
         self._drop_closed()
@@ -255,7 +255,7 @@ class HostLink:
         p[8] = 0 if self.pad is None else 1
         p[9] = 1 if self.controller is not None else 0
         p[10] = _MAX_RATE_HZ
-        self._write(c, tx.finish(H.HELLO))
+        self._send(c, H.HELLO, None)
 
     def _drop_closed(self):
         i = len(self.conns) - 1
@@ -291,20 +291,20 @@ class HostLink:
 
     # sending --------------------------------------------------------------------------------------------------
 
-    def _write(self, c, view):
+    def _send(self, c, msg_id, values):
         self.sent += 1
         try:
-            n = c.sock.write(view)
+            whole = c.tx.send(c.sock, msg_id, values, 0)
         except OSError:
             c.closed = True
             return
-        if n is None or n < len(view):
+        if not whole:
             self.dropped += 1  # (a part-written frame: the client's parser drops it at the next 0x00)
 
     def _ack(self, c, msg_id, seq, result):
         tx = c.tx
         struct.pack_into(_ACK_FMT, tx.payload, 0, msg_id, seq, result)
-        self._write(c, tx.finish(M.ACK))
+        self._send(c, M.ACK, None)
 
     def _send_pose(self, c):
         node = self.node
@@ -318,7 +318,7 @@ class HostLink:
                          int(w[0] * 100.0), int(w[1] * 100.0), int(link.speed[0] * 100.0),
                          int(link.speed[1] * 100.0), link.duty[0], link.duty[1], node.mode, node.fault,
                          0 if g is None else g.i, 0 if g is None else len(g.legs), node.goals_done & 0xFF)
-        self._write(c, tx.finish(H.POSE))
+        self._send(c, H.POSE, None)
 
     def _send_stats(self, c):
         link = self.node.link
@@ -327,7 +327,7 @@ class HostLink:
                          link.reboots & 0xFFFF, self.frames & 0xFFFF, self.bad_mac & 0xFFFF, self.stale & 0xFFFF,
                          self.no_auth & 0xFFFF, self.dropped & 0xFFFF, self.clients,
                          1 if self.controller is c else (2 if self.controller is not None else 0))
-        self._write(c, tx.finish(H.HOST_STATS))
+        self._send(c, H.HOST_STATS, None)
 
     # receiving ------------------------------------------------------------------------------------------------
 
@@ -540,10 +540,10 @@ class HostLink:
         else:
             result = link.req_result
         if result == M.OK and msg_id == M.GET_GAINS and link.gains is not None:
-            self._write(c, c.tx.encode(M.GAINS, link.gains))
+            self._send(c, M.GAINS, link.gains)
             return
         if result == M.OK and msg_id == M.GET_CONFIG and link.config is not None:
-            self._write(c, c.tx.encode(M.CONFIG, link.config))
+            self._send(c, M.CONFIG, link.config)
             return
         if result == M.OK and msg_id == M.SET_CONFIG:
             self.node.rehandshake()  # the decode mode may have changed: the odometry's counts per turn with it

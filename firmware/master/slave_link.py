@@ -161,20 +161,20 @@ class SlaveLink:
         self._req_tries += 1
         self._req_wait = _RETRY_TICKS
         self._req_seq = self.tx.seq
-        self.uart.write(self.tx.encode(self._req_id, self._req_vals, frame.FLAG_ACK_REQ))
+        self.tx.send(self.uart, self._req_id, self._req_vals, frame.FLAG_ACK_REQ)
         return True
 
     def send_speed(self, left_crad, right_crad, ttl_ms):
         tx = self.tx
         struct.pack_into(_SET_SPEED_FMT, tx.payload, 0, left_crad, right_crad, ttl_ms)
-        self.uart.write(tx.finish(M.SET_SPEED))
+        tx.send(self.uart, M.SET_SPEED, None, 0)
 
     def send_estop(self):
         tx = self.tx
         struct.pack_into(_ESTOP_FMT, tx.payload, 0, 0)
-        self.uart.write(tx.finish(M.ESTOP))
+        tx.send(self.uart, M.ESTOP, None, 0)
 
     def send_heartbeat(self, uptime_ms, mode, status, last_err):
         tx = self.tx
         struct.pack_into(_HEARTBEAT_FMT, tx.payload, 0, uptime_ms & 0x3FFFFFFF, mode, status, last_err)
-        self.uart.write(tx.finish(M.HEARTBEAT))
+        tx.send(self.uart, M.HEARTBEAT, None, 0)

@@ -168,12 +168,12 @@ class SlaveNode:
     # the wire -------------------------------------------------------------------------------------------------
 
     def _send(self, msg_id, values, flags):
-        self.uart.write(self.tx.encode(msg_id, values, flags))
+        self.tx.send(self.uart, msg_id, values, flags)
 
     def _ack(self, msg_id, seq, result):
         tx = self.tx
         struct.pack_into(_ACK_FMT, tx.payload, 0, msg_id, seq, result)  # no tuple, no *args: this goes out armed
-        self.uart.write(tx.finish(M.ACK))
+        tx.send(self.uart, M.ACK, None, 0)
 
     def _on_frame(self, msg_id, seq, flags, body, n):
         now = self.clock.ticks_ms()
@@ -374,7 +374,7 @@ class SlaveNode:
             tx = self.tx
             struct.pack_into(_ERROR_FMT, tx.payload, 0, self._err_pending, self._err_detail & 0xFFFF,
                              self.errors & 0xFFFF)
-            self.uart.write(tx.finish(M.ERROR))
+            tx.send(self.uart, M.ERROR, None, 0)
             self._err_pending = 0
 
     def _heartbeat(self):
@@ -382,7 +382,7 @@ class SlaveNode:
         tx = self.tx
         struct.pack_into(_HEARTBEAT_FMT, tx.payload, 0, clock.ticks_diff(clock.ticks_ms(), self._t0) & 0x3FFFFFFF,
                          self.mode, self.status(), self.last_err)
-        self.uart.write(tx.finish(M.HEARTBEAT))
+        tx.send(self.uart, M.HEARTBEAT, None, 0)
 
     def _link_stats(self):
         missed = self.loop.wheels[0].decoder.missed + self.loop.wheels[1].decoder.missed
@@ -394,7 +394,7 @@ class SlaveNode:
         struct.pack_into(_LINK_STATS_FMT, tx.payload, 0, p.frames & 0xFFFF, p.crc_err & 0xFFFF, p.cobs_err & 0xFFFF,
                          p.overflow & 0xFFFF, (p.bad_len + p.bad_version) & 0xFFFF, p.unknown_id & 0xFFFF,
                          self.seq_gap & 0xFFFF, self.uart.overruns & 0xFFFF if self._counts_overruns else 0xFFFF)  # 0xFFFF: not measured (the board)
-        self.uart.write(tx.finish(M.LINK_STATS))
+        tx.send(self.uart, M.LINK_STATS, None, 0)
 
     def _watchdog(self, now, dt):
         mode = self.mode
@@ -462,6 +462,6 @@ class SlaveNode:
                          d if -32768 <= d <= 32767 else (32767 if d > 0 else -32768),
                          wl.sign * wl.decoder.count, wr.sign * wr.decoder.count, wl.motor.duty, wr.motor.duty,
                          mode, s)
-        self.uart.write(tx.finish(M.TELEMETRY))
+        tx.send(self.uart, M.TELEMETRY, None, 0)
 
 

@@ -109,8 +109,8 @@ class Uart:
     def __init__(self):
         self.readinto = io.BytesIO(b"").readinto
 
-    def write(self, data):
-        return len(data)
+    def write(self, data, n=-1):  # (the port's UART.write(buf[, max_len]))
+        return len(data) if n < 0 else n
 
 
 def make_node(uart=None):
@@ -276,9 +276,9 @@ def capture(uart):
     """The uart's writes from now on, as bytes, until `del uart.write`."""
     sent = []
 
-    def write(data):
-        sent.append(bytes(data))
-        return len(data)
+    def write(data, n=-1):
+        sent.append(bytes(data) if n < 0 else bytes(data[:n]))
+        return len(data) if n < 0 else n
 
     uart.write = write
     return sent
@@ -296,9 +296,11 @@ class Written:
     def _frame(self, msg_id, seq, flags, body, n):
         self.ids[msg_id] = self.ids.get(msg_id, 0) + 1
 
-    def write(self, data):
-        self._parser.feed(bytes(data))
-        return len(data)
+    def write(self, data, n=-1):
+        if n < 0:
+            n = len(data)
+        self._parser.feed(data, n)
+        return n
 
 
 class Peer:
@@ -595,9 +597,9 @@ class _Sock:
             buf[i] = d[i]
         return n
 
-    def write(self, data):
+    def write(self, data, n=-1):
         self.wrote += 1
-        return len(data)
+        return len(data) if n < 0 else n
 
     def close(self):
         pass

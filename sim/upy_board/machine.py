@@ -175,10 +175,10 @@ class UART:
         n = self.readinto(buf)
         return None if n is None else bytes(buf[:n])
 
-    def write(self, data):
+    def write(self, data, n=-1):  # (the port's stream write: write(buf) or write(buf, max_len))
         if self.id == 1:
-            return len(data)
-        return world.line.write(data)
+            return len(data) if n < 0 else n
+        return world.line.write(data, n)
 
     def any(self):
         return 0 if self.id == 1 else world.line.any()

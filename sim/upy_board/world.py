@@ -210,11 +210,12 @@ class Uart0Line:
             if k == n or not self._wait(self.timeout_char_us):
                 return k
 
-    def write(self, data):
-        """uart_tx_one_char per byte: it waits while the TX FIFO holds 126 bytes, so a long write costs time."""
+    def write(self, data, n=-1):
+        """uart_tx_one_char per byte: it waits while the TX FIFO holds 126 bytes, so a long write costs time. n: the
+        stream's max_len (the first n bytes of data)."""
         gpio.deliver()
         now = time.now_us()
-        n = len(data)
+        n = len(data) if n < 0 or n > len(data) else n
         free = self.tx_free if self.tx_free > now else now
         queued = ((free - now) * BAUD) // _TENTHS_US
         over = queued + n - _TX_FIFO_STOP

@@ -16,8 +16,8 @@ class NullUart:
     def readinto(self, buf, nbytes=None):
         return None
 
-    def write(self, data):
-        return len(data)
+    def write(self, data, n=None):
+        return len(data) if n is None else n
 
 
 def node(**overrides):

@@ -28,8 +28,9 @@ class Wire:
         self.at += 1
         return 1
 
-    def write(self, data):
-        self._parser.feed(bytes(data))
+    def write(self, data, n=None):  # (the board's UART.write(buf[, max_len]))
+        data = bytes(data if n is None else data[:n])
+        self._parser.feed(data)
         return len(data)
 
 

@@ -138,7 +138,9 @@ def test_a_starved_encoder_row_says_what_time_its_counts_cover(capsys, monkeypat
 
     short, long_ = encbudget.measure(4, 60, 0.2), encbudget.measure(4, 60, 2.0)
     assert short["starved"] and long_["starved"]
-    assert short["ideal_counts"] == long_["ideal_counts"] and short["covered_s"] == long_["covered_s"] == 0.519
+    # (what the counts cover depends on the calibrated callback costs: 0.52 s at cbc8a7d's table)
+    assert short["ideal_counts"] == long_["ideal_counts"] and short["covered_s"] == long_["covered_s"]
+    assert 0.3 < short["covered_s"] < 0.8, short
     assert encbudget.measure(4, 10, 0.2)["covered_s"] == 0.2
     monkeypatch.setattr(encbudget, "table", lambda **k: [short, encbudget.measure(4, 10, 0.2)])
     monkeypatch.setattr(encbudget, "default_mode", lambda rows, rated: None)

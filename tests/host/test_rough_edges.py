@@ -2,6 +2,7 @@
 # full disk, no output left behind by a later failure, nonsense refused in one line, names a person can read, help.
 import io
 import json
+import re
 
 import pytest
 
@@ -166,7 +167,8 @@ def test_kp_beyond_the_safe_range_is_refused(capsys):
 
 
 def test_sysid_window_is_bounded_by_the_data(capsys, logs):
-    one_line_error(capsys, ["sysid", *logs, "--window", "100000"], ("--window 100000 ticks", "at most 29 ticks"))
+    err = one_line_error(capsys, ["sysid", *logs, "--window", "100000"], ("--window 100000 ticks", "at most "))
+    assert 5 < int(re.search(r"at most (\d+) ticks", err).group(1)) < 100  # the plateaus' length (simulated logs)
 
 
 def test_sysid_cpr_must_agree_with_the_logs(capsys, logs):

@@ -87,9 +87,11 @@ class Socket:
             buf[i] = d[i]
         return len(d)
 
-    def write(self, data):
-        self.written += len(data)
-        return len(data)
+    def write(self, data, n=-1):  # (lwIP's stream write: write(buf[, max_len]))
+        if n < 0:
+            n = len(data)
+        self.written += n
+        return n
 
     def close(self):
         pass

@@ -83,8 +83,9 @@ class FakeUart:
         self.head = h + k
         return k
 
-    def write(self, data):
-        n = len(data)
+    def write(self, data, n=-1):  # (the port's UART.write(buf[, max_len]))
+        if n < 0:
+            n = len(data)
         out = self.out
         for i in range(n):
             out[i] = data[i]

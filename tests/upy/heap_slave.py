@@ -50,9 +50,11 @@ class FakeUart:
         self.head = h + k
         return k
 
-    def write(self, data):
-        self.written += len(data)
-        return len(data)
+    def write(self, data, n=-1):  # (the port's UART.write(buf[, max_len]))
+        if n < 0:
+            n = len(data)
+        self.written += n
+        return n
 
 
 def mount(image):
