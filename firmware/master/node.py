@@ -45,8 +45,10 @@ _LOST_MS = const(200)  # ten telemetry frames missed
 _HEARTBEAT_TICKS = const(10)  # 5 Hz at 50 Hz
 # The host link's reads and the OLED's units of work run in passes that leave at least this much before the next
 # tick (board us; docs/cpu.md): a read with an HMAC check and a frame handled (late by a little if a frame needs
-# more: the tick is late, never skipped), and a display unit (half a line drawn, up to ~2.3 ms, or half a page sent,
-# ~2.1 ms central, ~3.1 ms pessimistic; docs/oled.md).
+# more: the tick is late, never skipped), and a display unit (a half line composed or drawn, up to ~2.4 ms, or half
+# a page sent, ~2.3 ms central, ~3.2 ms pessimistic; docs/oled.md). The display's units do not wait for a pass that
+# read nothing from the slave, as the host link's roomy reads do: while the robot drives nearly every pass reads a
+# few of its bytes, and the UART's 256-byte ring holds 22 ms of them, seven times the longest unit.
 _HOST_US = const(3000)
 _OLED_US = const(3000)
 
@@ -161,7 +163,7 @@ class MasterNode:
             # all there is between ticks, and its sockets must still be read at least every 100 ms (host_link.py)
             if self.host is not None and self.host.poll(not busy and slack >= _HOST_US):
                 return False
-            if not busy and self.oled is not None and slack >= _OLED_US:
+            if self.oled is not None and slack >= _OLED_US:
                 self.oled_unit = self.oled.step(self)
             return False
         except Exception:
