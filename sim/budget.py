@@ -7,8 +7,10 @@
 # encoders drift through every phase against each other.
 from common import frame
 from common import messages as M
-from ddr.protocol import SLAVE_MODES
 from sim.slave_sim import SlaveSim
+
+# the slave's modes by number (ddr.protocol.SLAVE_MODES has them for the host; sim/ does not import the host)
+_MODES = ("DISARMED", "ARMED", "BENCH", "FAILSAFE", "ESTOP")
 
 SET_SPEED_HZ = 50
 HEARTBEAT_HZ = 5
@@ -127,7 +129,7 @@ def _run(speed_rad_s, duration_s, cpu, cpu_factor, seed, config, motors, settle_
         "irq_dropped": sim.irq.dropped - marks["dropped"],
         "telemetry_hz": round(got[M.TELEMETRY], 1),
         "heartbeat_hz": round(got[M.HEARTBEAT], 1),
-        "slave_mode": SLAVE_MODES[sim.node.mode],
+        "slave_mode": _MODES[sim.node.mode],
         "speed_measured_rad_s": round(loop.wheels[0].speed, 2),
         "passes_per_s": round(rep["passes"] / span),
     }

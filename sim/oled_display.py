@@ -37,21 +37,26 @@ class SimI2c:
         self._page = 0
         self._cmds = bytearray()  # the command being gathered
         self.settings = {}  # one-argument command -> its last argument
+        self.nack_after = None  # tests: bytes the display still acknowledges (None: all)
 
     def writeto(self, addr, buf, stop=True):
-        self.writevto(addr, (buf,), stop)
-        return len(buf)
+        return self.writevto(addr, (buf,), stop)
 
     def writevto(self, addr, vector, stop=True):
+        """Returns the bytes acknowledged, as SoftI2C does (all of them; nack_after: only that many more)."""
         if not self.present or addr != self.addr:
             raise OSError(ENODEV)
         self.writes += 1
         data = bytearray()
         for b in vector:
             data.extend(b)
+        if self.nack_after is not None:  # the display stops acknowledging: the rest of the bytes are lost
+            taken = min(len(data), self.nack_after)
+            self.nack_after -= taken
+            data = data[:taken]
         self.bytes += len(data)
         if not data:
-            return
+            return 0
         control = data[0]
         if control == 0x40:
             for v in data[1:]:
@@ -62,6 +67,7 @@ class SimI2c:
         else:  # Co=1 pairs: control 0x80, one command byte
             for i in range(0, len(data) - 1, 2):
                 self._command(data[i + 1])
+        return len(data)
 
     def _command(self, v):
         self._cmds.append(v)
@@ -117,8 +123,11 @@ class QuietI2c:
 
     def writevto(self, addr, vector, stop=True):
         self.writes += 1
+        n = 0
         for b in vector:
-            self.bytes += len(b)
+            n += len(b)
+        self.bytes += n
+        return n
 
 
 class SimDisplay(framebuf.FrameBuffer):
@@ -132,8 +141,10 @@ class SimDisplay(framebuf.FrameBuffer):
         self.height = height
         self.i2c = i2c
         self.addr = addr
+        self.external_vcc = False
         self.pages = height // 8
         self.temp = bytearray(2)
+        self.write_list = [b"\x40", None]  # (the driver's, for write_data: its heap counts as the driver's does)
         self.buffer = bytearray(self.pages * width)
         super().__init__(self.buffer, width, height, framebuf.MONO_VLSB)
         for cmd in (0xAE, 0x20, 0x00, 0x40, 0xA1, 0xA8, height - 1, 0xC8, 0xD3, 0x00, 0xDA,
@@ -151,7 +162,8 @@ class SimDisplay(framebuf.FrameBuffer):
     def show(self):
         for cmd in (0x21, 0, self.width - 1, 0x22, 0, self.pages - 1):
             self.write_cmd(cmd)
-        self.i2c.writevto(self.addr, (b"\x40", self.buffer))
+        self.write_list[1] = self.buffer
+        self.i2c.writevto(self.addr, self.write_list)
 
 
 def png_bytes(ram, width=128, height=64, scale=PNG_SCALE):

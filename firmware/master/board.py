@@ -28,8 +28,9 @@ _WIFI = "wifi.json"  # {"ssid": ..., "password": ...}: the network the host link
 _KEY = "host.key"  # the link key, 64 hex digits (none: the host link is read-only)
 _IPPROTO_TCP = const(6)  # (lwIP's IP_PROTO_TCP, as Linux's)
 _GC_FREE = const(6144)  # bytes of free heap below which the host link's garbage is collected
-# the OLED page (about 2.5 KB with its framebuffer, docs/oled.md) only if this much is free once the node and the
-# host link are built: a 100-vertex path takes about 2.7 KB more, and the host link's garbage needs room
+# the OLED page (about 3 KB with its module and the driver's page buffer, docs/oled.md) only if this much is free once
+# the node and the host link are built: a 100-vertex path takes about 2.7 KB more, and the host link's garbage needs
+# room
 _OLED_MIN_FREE = const(9216)
 
 
@@ -132,7 +133,10 @@ class _Listener:
 
     def accept(self):
         got = self.sock.accept()
-        got[0].setsockopt(_IPPROTO_TCP, self._nodelay, 1)
+        try:
+            got[0].setsockopt(_IPPROTO_TCP, self._nodelay, 1)
+        except OSError:  # (a stack without the option: the link works, its frames may come in bursts)
+            pass
         return got
 
 
@@ -160,7 +164,7 @@ def start(uart, net):
 
         node.host = HostLink(node, net[0], net[1], os.urandom, node.cfg["host_timeout_ms"], _collect)
     gc.collect()
-    try:  # the display's driver clears it in one blocking 23 ms transfer: here, before the loop starts
+    try:  # the display's driver and oled.build clear it (~50 ms of blocking transfers): here, before the loop starts
         # the display is the one part the robot can do without: only with room left for paths and the link
         node.oled = oled() if gc.mem_free() >= _OLED_MIN_FREE else None
     except Exception:  # (anything else a display can throw, MemoryError included: the robot runs without it)

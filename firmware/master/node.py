@@ -21,7 +21,7 @@ from master.follow import Follower
 from master.goal import DONE, STUCK, Planner
 from master.kinematics import Geometry
 from master.odometry import Odometry
-from master.slave_link import ACKED, PENDING, REFUSED, SlaveLink
+from master.slave_link import ACKED, PENDING, REFUSED, RX_BYTES_PER_PASS, SlaveLink
 
 # master modes (their names live with the host tools: ddr.protocol.MASTER_MODES, MASTER_FAULTS)
 BOOT = 0
@@ -47,8 +47,9 @@ _HEARTBEAT_TICKS = const(10)  # 5 Hz at 50 Hz
 # tick (board us; docs/cpu.md): a read with an HMAC check and a frame handled (late by a little if a frame needs
 # more: the tick is late, never skipped), and a display unit (a half line composed or drawn, up to ~2.4 ms, or half
 # a page sent, ~2.3 ms central, ~3.2 ms pessimistic; docs/oled.md). The display's units do not wait for a pass that
-# read nothing from the slave, as the host link's roomy reads do: while the robot drives nearly every pass reads a
-# few of its bytes, and the UART's 256-byte ring holds 22 ms of them, seven times the longest unit.
+# read nothing from the slave, as the host link's roomy reads do (while the robot drives nearly every pass reads a
+# few of its bytes), only for one that emptied the UART's ring: the 256 bytes it holds are 22 ms of the line, seven
+# times the longest unit, and a pass that read its fill leaves the rest waiting.
 _HOST_US = const(3000)
 _OLED_US = const(3000)
 
@@ -163,7 +164,7 @@ class MasterNode:
             # all there is between ticks, and its sockets must still be read at least every 100 ms (host_link.py)
             if self.host is not None and self.host.poll(not busy and slack >= _HOST_US):
                 return False
-            if self.oled is not None and slack >= _OLED_US:
+            if self.oled is not None and slack >= _OLED_US and busy < RX_BYTES_PER_PASS:
                 self.oled_unit = self.oled.step(self)
             return False
         except Exception:

@@ -33,6 +33,7 @@ PAGE = 2  # sent one half page to the display
 DRAW = 3  # drew a changed half line into the page buffer (its PAGE follows)
 _RUNNING = const(3)  # node.mode while a goal is driven (MODES' fourth)
 _HALF = const(64)  # bytes (and pixel columns) of a half page
+_EIO = const(5)
 _DRAW_DUE = const(1)  # (StatusPage._due)
 _SEND_DUE = const(2)
 # The characters the page can show (8 bytes of RAM each); any other code draws as '?'.
@@ -95,9 +96,9 @@ class StatusPage:
         self._half = -1  # the half line to compose next (-1: waiting for the next refresh)
         self._due = 0  # what half line _half needs before the next one: 0 nothing, _DRAW_DUE (it changed), _SEND_DUE
         self._dirty = 0xFFFF  # half pages to send even if their cells did not change: all, the first time
-        self._start = 0  # ms, when the last refresh started
-        self._started = False
+        self._start = None  # ms, when the last refresh started (None: none yet)
         self.refreshes = 0
+        self.errors = 0  # half pages the bus or the display failed to take
 
     def step(self, node):
         """At most one unit of work: NOTHING, LINE (one half line composed and compared), DRAW (a changed one drawn
@@ -107,7 +108,7 @@ class StatusPage:
         if h < 0:
             clock = node.clock
             now = clock.ticks_ms()
-            if self._started:
+            if self._start is not None:
                 wait = self.moving_period_ms if node.mode == _RUNNING else self.period_ms
                 late = clock.ticks_diff(now, self._start) - wait
                 if late < 0:
@@ -115,15 +116,21 @@ class StatusPage:
                 # in phase unless a whole period late: then from now on
                 self._start = clock.ticks_add(self._start, wait) if late < wait else now
             else:
-                self._started = True
                 self._start = now
+            # each refresh sends one half more, in turn, changed or not: a panel that lost its RAM (a brown-out, a
+            # byte the bus lost unnoticed) shows the whole page again within 16 refreshes (8 s at rest)
+            self._dirty |= 1 << (self.refreshes & 15)
             h = 0
             self._half = 0
         due = self._due
         if due == _SEND_DUE:
             self._due = 0
-            self.show_half(h)
-            self._dirty &= ~(1 << h)
+            try:
+                self.show_half(h)
+                self._dirty &= ~(1 << h)
+            except OSError:  # a loose wire, a display that stopped answering: the robot goes on without the page
+                self.errors += 1
+                self._dirty = 0xFFFF  # what the panel shows is not known now: every half again
             self._next(h)
             return PAGE
         row = h >> 1
@@ -378,7 +385,9 @@ class I2cPages:
     """show_half for an SSD1306 on I2C: the half of the page buffer `buffer` (128 bytes) that h % 2 says, to page
     h // 2 at columns 64 * (h % 2) .., in one write of 65 bytes (the data control byte, then the 64), after one write
     of 7 that points the display's RAM at it (a command stream: control byte 0x00, then SET_COL_ADDR 0 63 or 64 127,
-    SET_PAGE_ADDR p p). Allocation-free: the command, the two views and the buffer list are made here."""
+    SET_PAGE_ADDR p p). Raises OSError when the display does not acknowledge every byte (SoftI2C returns the ACKs it
+    got, and raises itself when nobody answers the address). Allocation-free when it succeeds: the command, the two
+    views and the buffer list are made here."""
 
     def __init__(self, i2c, addr, buffer):
         self.addr = addr
@@ -399,18 +408,23 @@ class I2cPages:
         cmd[6] = p
         vec = self._vec
         vec[1] = self._halves[h & 1]
-        self._writeto(self.addr, cmd)
-        self._writevto(self.addr, vec)
+        if self._writeto(self.addr, cmd) != 7 or self._writevto(self.addr, vec) != _HALF + 1:
+            raise OSError(_EIO)
 
 
 def build(display, i2c):
     """The status page on an SSD1306 of 128 x 64 on `i2c` (display: ssd1306.SSD1306_I2C, or a stand-in with its
     constructor and its `addr` and `buffer`), or None when no display answers (OSError: the robot runs without one).
     The driver is made one page high (its buffer: 128 bytes) and the panel then set for its 64 rows; the driver's
-    constructor has cleared page 0, the page's first refresh sends all 16 halves."""
+    constructor has cleared page 0 and the others are cleared here (~50 ms, once, at boot: no power-up noise while
+    the first refresh builds the page)."""
     try:
         d = display(WIDTH, 8, i2c)
-        i2c.writeto(d.addr, _PANEL_64)
+        if i2c.writeto(d.addr, _PANEL_64) != len(_PANEL_64):
+            return None
+        pages = I2cPages(i2c, d.addr, d.buffer)
+        for h in range(2, HALVES):  # (the buffer is the driver's cleared page)
+            pages.show(h)
     except OSError:
         return None
-    return StatusPage(d, I2cPages(i2c, d.addr, d.buffer).show, PERIOD_MS, MOVING_PERIOD_MS)
+    return StatusPage(d, pages.show, PERIOD_MS, MOVING_PERIOD_MS)

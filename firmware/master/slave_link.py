@@ -14,8 +14,9 @@ except ImportError:  # CPython
 from common import frame
 from common import messages as M
 
-_RX_BYTES_PER_PASS = const(16)  # bytes read per pass, one at a time: the ESP8266's UART.any() says only 0 or 1, and
-#                          readinto() asked for more than is waiting holds the loop for a 1 ms gap
+RX_BYTES_PER_PASS = const(16)  # bytes read per pass, one at a time: the ESP8266's UART.any() says only 0 or 1, and
+#                         readinto() asked for more than is waiting holds the loop for a 1 ms gap; a pass that read
+#                         fewer emptied the UART's ring (node.py lets the OLED have such a pass)
 _RETRY_TICKS = const(5)  # an ACK not back within this many ticks: the request goes again
 _TRIES = const(3)
 # the three frames packed in place: their layouts from messages.FORMATS, copied as private consts (no module global
@@ -69,7 +70,7 @@ class SlaveLink:
 
     def receive(self):
         """Handle what the UART holds, up to _RX_BYTES_PER_PASS bytes. Returns the bytes read."""
-        return self.parser.pump(self._readinto, self._one, _RX_BYTES_PER_PASS)
+        return self.parser.pump(self._readinto, self._one, RX_BYTES_PER_PASS)
 
     def _on_frame(self, msg_id, seq, flags, body, n):
         # every frame from the slave shares one sequence space: a gap in it is a frame lost on the way

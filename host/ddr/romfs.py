@@ -180,15 +180,16 @@ def _qstrs(out, label):
 
 
 def firmware_names(board, image, modules):
-    """How many names the firmware interns when `modules` (from its image; board.py's and main.py's names too) are
-    imported into an interpreter that has interned almost nothing of its own (tests/upy/romfs_modules.py): as on the
-    board, where the first name interned is the firmware's. An overestimate by the names the ESP8266 firmware has
+    """How many names the firmware interns when `modules` (those a heap run loaded from its image: board.py too in
+    a whole board's run) are imported into an interpreter that has interned almost nothing of its own
+    (tests/upy/romfs_modules.py), plus main.py's file name: as on the board, where the first name interned is the
+    firmware's. Names romfs_modules.py itself interned first (a dozen: gc, sys, name, ...) are not counted. An overestimate by the names the ESP8266 firmware has
     built in and the unix port has not (its network module, SoftI2C, the frozen ssd1306: about 40, docs/memory.md)."""
     if not modules:
         return 0
     out = _run([tool("micropython"), "-X", "heapsize=%d" % MEASURE_HEAPSIZE, str(UPY / "romfs_modules.py"),
-                str(image)] + list(modules) + ["%s.board" % board],
-               "the firmware's names from its image", dict(os.environ, MICROPYPATH=str(UPY)))
+                str(image)] + list(modules), "the firmware's names from its image",
+               dict(os.environ, MICROPYPATH=str(UPY)))
     counts = [int(ln.split("n_qstr=")[1].split(",")[0]) for ln in out.splitlines() if ln.startswith("qstr pool:")]
     # + "main.py", the file the board compiles first (its other names are board.py's or built in)
     return counts[-1] - counts[0] + 1
@@ -234,8 +235,7 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
         out = _run([tool("micropython"), "-X", "heapsize=%d" % heapsize, str(UPY / (script + ".py")), what] + args,
                    "the %s %s heap run from %s at heapsize %d" % (board, what, deploy, heapsize), env)
         loaded = [ln.split()[2] for ln in out.splitlines() if ln.startswith(script + " module ")]
-        names = firmware_names(board, args[0], [m for m in loaded if not m.endswith(".board")]) \
-            if deploy == "romfs" else 0
+        names = firmware_names(board, args[0], loaded) if deploy == "romfs" else 0
     line = [s for s in out.splitlines() if s.startswith("%s %s: ok;" % (script, what))]
     if not line:
         raise DdrError("the %s %s heap run from %s printed no figures: %s" % (board, what, deploy, out.strip()[-200:]))

@@ -92,17 +92,19 @@ def test_one_unit_per_step_and_only_the_changed_half_pages_are_sent():
     assert units == [oled.LINE, oled.DRAW, oled.PAGE] * 16 + [oled.NOTHING] * 2 and sent == list(range(16))
     n.clock.advance_to(n.clock.now_us + 500000)
     n.link.heard_ms = n.clock.ticks_ms() - 20  # (the slave's age as it was)
-    units = [page.step(n) for _ in range(18)]
-    assert units == [oled.LINE] * 16 + [oled.NOTHING] * 2 and sent == list(range(16))  # nothing changed
+    units = [page.step(n) for _ in range(20)]
+    L, D_, P = oled.LINE, oled.DRAW, oled.PAGE
+    # nothing changed: only the half whose turn it is to be sent anyway (refresh k sends half k % 16 whatever)
+    assert units == [L] + [L, D_, P] + [L] * 14 + [oled.NOTHING] * 2 and sent == list(range(16)) + [1]
     n.clock.advance_to(n.clock.now_us + 500000)
     n.link.heard_ms = n.clock.ticks_ms() - 20
     n.link.speed[1] = -1.0  # row 5, right half (11)
     n.goal.i = 3  # row 3, right half (7)
     n.odometry.x = 1.5  # row 2, left half (4)
-    units = [page.step(n) for _ in range(23)]
-    L, D_, P = oled.LINE, oled.DRAW, oled.PAGE
-    assert units == [L] * 5 + [D_, P] + [L] * 3 + [D_, P] + [L] * 4 + [D_, P] + [L] * 4 + [oled.NOTHING]
-    assert sent[16:] == [4, 7, 11] and page.refreshes == 3
+    units = [page.step(n) for _ in range(25)]
+    assert units == [L] * 2 + [L, D_, P] + [L] + [L, D_, P] + [L] * 2 + [L, D_, P] + [L] * 3 + [L, D_, P] + [L] * 4 \
+        + [oled.NOTHING]
+    assert sent[16:] == [1, 2, 4, 7, 11] and page.refreshes == 3
     n.clock.advance_to(n.clock.now_us + 500000)
     n.link.heard_ms = n.clock.ticks_ms() - 20
     n.fault = 2  # row 1 (composed whole with its left half): "F SLAVE FAILSAFE", both halves changed
@@ -111,7 +113,7 @@ def test_one_unit_per_step_and_only_the_changed_half_pages_are_sent():
     n.link.heard_ms = n.clock.ticks_ms() - 20
     n.fault = 3  # "F SLAVE ESTOP": only the right half differs
     run_refresh(page, n)
-    assert sent[19:] == [2, 3, 3] and page_text(page)[1] == b"F SLAVE ESTOP   "
+    assert sent[21:] == [2, 3, 3, 4] and page_text(page)[1] == b"F SLAVE ESTOP   "  # (3 and 4: their turns)
 
 
 def test_a_line_unit_composes_at_most_8_cells_its_draw_unit_their_half_of_the_buffer_and_its_page_unit_sends_it():
@@ -260,3 +262,51 @@ def test_a_changed_goal_is_named_again():
     assert page_text(page)[0] == b"RUNNING LEMNISC "
     n.host = Host()
     assert Host().clients == 0
+
+
+def test_a_display_that_stops_answering_costs_the_page_not_the_robot():
+    n = known("running")
+    bus = D.SimI2c()
+    page = oled.build(D.SimDisplay, bus)
+    bus.present = False  # a loose wire: every transfer raises OSError(ENODEV), as SoftI2C does
+    for _ in range(60):
+        page.step(n)  # never raises
+    assert page.errors > 0 and page._dirty == 0xFFFF  # every half again once it answers
+    bus.present = True
+    n.clock.advance_to(n.clock.now_us + 2000000)
+    for _ in range(60):
+        page.step(n)
+    assert bytes(bus.ram) != bytes(1024) and page.errors > 0
+
+
+def test_a_half_page_the_display_stops_acknowledging_is_an_error_and_sent_again():
+    n = known("running")
+    bus = D.SimI2c()
+    page = oled.build(D.SimDisplay, bus)
+    bus.nack_after = 30  # SoftI2C returns the ACKs it got: the first transfer comes up short
+    units = []
+    while page.errors == 0 and len(units) < 10:
+        units.append(page.step(n))
+    assert page.errors == 1 and units[-1] == oled.PAGE and page._dirty == 0xFFFF
+    bus.nack_after = None
+    while page._half >= 0:
+        page.step(n)
+    n.clock.advance_to(n.clock.now_us + 2000000)
+    page.step(n)
+    while page._half >= 0:
+        page.step(n)
+    import framebuf
+
+    ref = bytearray(1024)
+    f = framebuf.FrameBuffer(ref, 128, 64, framebuf.MONO_VLSB)
+    for row, line in enumerate(page_text(page)):
+        f.text(line, 0, 8 * row, 1)
+    assert bytes(bus.ram) == bytes(ref)  # the next refresh put the whole page right
+
+
+def test_no_page_when_the_panel_does_not_take_its_64_row_setting():
+    probe = D.SimI2c()
+    D.SimDisplay(128, 8, probe)  # what the driver's initialisation sends
+    bus = D.SimI2c()
+    bus.nack_after = probe.bytes + 2  # acknowledged; of the 5-byte command stream after it, 2 bytes only
+    assert oled.build(D.SimDisplay, bus) is None

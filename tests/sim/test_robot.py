@@ -201,3 +201,15 @@ def test_a_blocked_robot_is_stopped_by_the_stall_watchdog():
     sim.run(5.0)
     assert node.mode == N.FAULT and node.fault == N.F_STUCK and node.goal is None
     assert node._wheels == [0.0, 0.0]
+
+
+def test_a_display_that_stops_answering_mid_goal_leaves_the_goal_running():
+    sim = moving(oled=True)
+    page = sim.node.oled
+    sim.master.i2c.present = False  # a loose wire to the OLED while the robot drives
+    sim.run(3.0)
+    assert page.errors > 0 and sim.node.crashes == 0 and sim.node.fault == 0, (page.errors, sim.node.crashes)
+    assert sim.node.mode in (N.RUNNING, N.ARMED), MASTER_MODES[sim.node.mode]  # still driving, or arrived
+    sim.master.i2c.present = True
+    sim.run(2.5)
+    assert sim.master.i2c.picture() != bytes(1024) and sim.node.oled is page  # it came back
