@@ -14,9 +14,13 @@ except ImportError:  # CPython
 from common import frame
 from common import messages as M
 
-RX_BYTES_PER_PASS = const(16)  # bytes read per pass, one at a time: the ESP8266's UART.any() says only 0 or 1, and
-#                         readinto() asked for more than is waiting holds the loop for a 1 ms gap; a pass that read
-#                         fewer emptied the UART's ring (node.py lets the OLED have such a pass)
+# Bytes read per pass, one at a time: the ESP8266's UART.any() says only 0 or 1, and readinto() asked for more than
+# is waiting holds the loop for a 1 ms gap. The slave sends ~1,860 bytes a second (TELEMETRY's 35 at 50 Hz,
+# HEARTBEAT's 16 at 5 Hz, LINK_STATS' 25 at 1 Hz); a master driving with the host link streaming runs only ~100
+# passes a second at the pessimistic end of the CPU model, so 16 a pass (1,600 a second) let the UART's ring
+# overflow: a third of the telemetry lost, and the robot stopped STUCK on a long path. 48 (~2 ms of reading at that
+# end) keep up with three times the line. A pass that read fewer emptied the ring (node.py lets the OLED have it).
+RX_BYTES_PER_PASS = const(48)
 _RETRY_TICKS = const(5)  # an ACK not back within this many ticks: the request goes again
 _TRIES = const(3)
 # the three frames packed in place: their layouts from messages.FORMATS, copied as private consts (no module global
