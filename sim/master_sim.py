@@ -54,6 +54,7 @@ class MasterSim:
         self.exact_passes = exact_passes
         self.t_us = 0.0
         self._bg_next = 0.0
+        self._late = []  # how late each tick started (us after it was due), since the last cpu_reset
         self.last_tick_us = 0.0
         self._frames = []
         parser = self.node.link.parser
@@ -112,6 +113,7 @@ class MasterSim:
         cpu.polled += 1
         c = cpu.charge
         if ticked:
+            self._late.append(t - due)
             work = c("master_tick_" + node.follower.name if running or node.mode == RUNNING else "master_tick_idle")
         else:
             work = self.costs["master_pass_idle"]
@@ -122,9 +124,15 @@ class MasterSim:
         for msg_id in uart.writes:
             work += c(_TX_PATH.get(msg_id, "tx_ACK"))
         if node.oled_unit:
-            unit = node.oled_unit  # (master.oled's LINE, PAGE, DRAW)
-            work += c("master_oled_line") if unit == 1 else (c("master_oled_draw") if unit == 3 else
-                                                              c("master_oled_page") + c("master_oled_i2c"))
+            unit = node.oled_unit  # (master.oled's LINE, PAGE, DRAW, INIT)
+            if unit == 1:
+                work += c("master_oled_line")
+            elif unit == 3:
+                work += c("master_oled_draw")
+            elif unit == 4:
+                work += c("master_oled_init") + c("master_oled_init_i2c")
+            else:
+                work += c("master_oled_page") + c("master_oled_i2c")
         if host is not None:
             now = (host.reads, host.checked, host.handled, host.sent, host.planned)
             for path, a, b in zip(_HOST_PATHS, h0, now):
@@ -142,7 +150,11 @@ class MasterSim:
         main = self.cpu.main_load_us()
         return {"elapsed_s": elapsed * 1e-6, "load_percent": 100.0 * main / elapsed if elapsed else 0.0,
                 "by_path_percent": {k: 100.0 * v / elapsed for k, v in sorted(self.cpu.main_us.items())}
-                if elapsed else {}, "passes": self.cpu.passes, "polled": self.cpu.polled}
+                if elapsed else {}, "passes": self.cpu.passes, "polled": self.cpu.polled,
+                "tick_late_max_us": max(self._late) if self._late else 0.0,
+                "tick_late_mean_us": sum(self._late) / len(self._late) if self._late else 0.0,
+                "ticks_late_over_8ms": sum(1 for v in self._late if v > 8000.0), "ticks": len(self._late)}
 
     def cpu_reset(self):
         self.cpu.reset(self.t_us)
+        self._late = []

@@ -38,6 +38,21 @@ class SimI2c:
         self._cmds = bytearray()  # the command being gathered
         self.settings = {}  # one-argument command -> its last argument
         self.nack_after = None  # tests: bytes the display still acknowledges (None: all)
+        self.on = True  # display on (0xAF) or off (0xAE)
+        self.horizontal = True  # SET_MEM_ADDR 0x00; a powered-up panel is in page addressing, which ignores 0x21/0x22
+
+    def power_cycle(self):
+        """The panel lost power and got it back: its RAM is noise, it is off, in page addressing (SET_COL_ADDR and
+        SET_PAGE_ADDR do nothing there), and its settings are the reset values (multiplex ratio 63)."""
+        for i in range(len(self.ram)):
+            self.ram[i] = (i * 37 + 11) & 0xFF
+        self.settings = {}
+        self.on = False
+        self.horizontal = False
+        self._cols = [0, 127]
+        self._pages = [0, 7]
+        self._col = self._page = 0
+        self._cmds = bytearray()
 
     def writeto(self, addr, buf, stop=True):
         return self.writevto(addr, (buf,), stop)
@@ -72,10 +87,14 @@ class SimI2c:
     def _command(self, v):
         self._cmds.append(v)
         c = self._cmds
-        if c[0] in (0x21, 0x22):  # SET_COL_ADDR / SET_PAGE_ADDR: start, end; the pointer goes to start
+        if c[0] in (0xAE, 0xAF):
+            self.on = c[0] == 0xAF
+        elif c[0] in (0x21, 0x22):  # SET_COL_ADDR / SET_PAGE_ADDR: start, end; the pointer goes to start
             if len(c) < 3:
                 return
-            if c[0] == 0x21:
+            if not self.horizontal:
+                pass  # (page addressing ignores them)
+            elif c[0] == 0x21:
                 self._cols = [c[1] & 0x7F, c[2] & 0x7F]
                 self._col = self._cols[0]
             else:
@@ -85,11 +104,15 @@ class SimI2c:
             if len(c) < 2:
                 return
             self.settings[c[0]] = c[1]
+            if c[0] == 0x20:
+                self.horizontal = c[1] == 0
         self._cmds = bytearray()
 
     def picture(self):
         """The panel's 64 rows as it lights them: `ram`, with the rows past SET_MUX_RATIO's dark (a panel left at the
         8 rows a one-page driver sets shows one text row)."""
+        if not self.on:
+            return bytes(len(self.ram))
         rows = self.settings.get(0xA8, 63) + 1
         out = bytearray(self.ram)
         for y in range(rows, 64):
@@ -147,9 +170,12 @@ class SimDisplay(framebuf.FrameBuffer):
         self.write_list = [b"\x40", None]  # (the driver's, for write_data: its heap counts as the driver's does)
         self.buffer = bytearray(self.pages * width)
         super().__init__(self.buffer, width, height, framebuf.MONO_VLSB)
-        for cmd in (0xAE, 0x20, 0x00, 0x40, 0xA1, 0xA8, height - 1, 0xC8, 0xD3, 0x00, 0xDA,
-                    0x02 if width > 2 * height else 0x12, 0xD5, 0x80, 0xD9, 0xF1, 0xDB, 0x30, 0x81, 0xFF, 0xA4, 0xA6,
-                    0xAD, 0x30, 0x8D, 0x14, 0xAF):
+        self.init_display()
+
+    def init_display(self):
+        for cmd in (0xAE, 0x20, 0x00, 0x40, 0xA1, 0xA8, self.height - 1, 0xC8, 0xD3, 0x00, 0xDA,
+                    0x02 if self.width > 2 * self.height else 0x12, 0xD5, 0x80, 0xD9, 0xF1, 0xDB, 0x30, 0x81, 0xFF,
+                    0xA4, 0xA6, 0xAD, 0x30, 0x8D, 0x14, 0xAF):
             self.write_cmd(cmd)
         self.fill(0)
         self.show()

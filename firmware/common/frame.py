@@ -148,9 +148,11 @@ class Parser:
     def rejected(self):
         return self.overflow + self.cobs_err + self.bad_version + self.unknown_id + self.bad_len + self.crc_err
 
-    def pump(self, readinto, one, limit):
-        """Read up to `limit` bytes with readinto(one, 1) (one: a bytearray(1)) until it returns nothing; frames
-        are handled as their delimiter arrives. Returns the number of bytes read. Allocation-free."""
+    def pump(self, readinto, one, limit, one_frame):
+        """Read up to `limit` bytes with readinto(one, 1) (one: a bytearray(1)) until it returns nothing, or, with
+        one_frame, until a frame has been handled (that frame's handling is then the caller's pass, and its next
+        pass reads on). Returns the bytes read, or `limit` or more when it may have stopped short of what is waiting
+        (at the limit, or at a frame): less than `limit` means the source is empty. Allocation-free."""
         acc = self._acc
         cap = len(acc)
         m = self._n
@@ -172,6 +174,10 @@ class Parser:
                         self._frame()
                     except Exception:  # a parser bug must never stop the caller: count it as a bad frame
                         self.cobs_err += 1
+                    if one_frame:
+                        self._n = 0
+                        self._skip = False
+                        return k + limit
                 m = 0
                 self._skip = False
         self._n = m

@@ -22,6 +22,9 @@ _UART_BAUD = const(115200)
 _UART_RXBUF = const(256)  # bytes of UART0 ring buffer: 22 ms of the line (the port's default of 16 holds 1.3 ms)
 _CPU_HZ = const(160000000)  # the port runs at 80 MHz until told (80 or 160 only)
 _I2C_HZ = const(400000)  # SoftI2C (the ESP8266 has no I2C hardware): a page of the OLED takes about 3 ms
+# an SSD1306 never stretches the clock: a line held low (a module whose supply came loose clamps it) is a fault, given
+# up on after 1 ms rather than SoftI2C's default 50 ms (extmod/machine_i2c.c), in the main loop's pass
+_I2C_TIMEOUT_US = const(1000)
 _RETRY_MS = const(1000)  # after a failure, with nothing sent meanwhile, the node is built again
 _SETTINGS = "master.json"  # on the board's filesystem, beside main.py
 _WIFI = "wifi.json"  # {"ssid": ..., "password": ...}: the network the host link joins (none: no Wi-Fi)
@@ -57,7 +60,7 @@ def oled():
         import ssd1306
     except ImportError:
         return None
-    i2c = machine.SoftI2C(scl=machine.Pin(OLED_SCL), sda=machine.Pin(OLED_SDA), freq=_I2C_HZ)
+    i2c = machine.SoftI2C(scl=machine.Pin(OLED_SCL), sda=machine.Pin(OLED_SDA), freq=_I2C_HZ, timeout=_I2C_TIMEOUT_US)
     return page.build(ssd1306.SSD1306_I2C, i2c)
 
 

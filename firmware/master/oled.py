@@ -31,11 +31,13 @@ NOTHING = 0
 LINE = 1  # composed one half line and compared it with what the panel shows
 PAGE = 2  # sent one half page to the display
 DRAW = 3  # drew a changed half line into the page buffer (its PAGE follows)
+INIT = 4  # set the panel up again after a failed transfer (the driver's initialisation, then the 64 rows)
 _RUNNING = const(3)  # node.mode while a goal is driven (MODES' fourth)
 _HALF = const(64)  # bytes (and pixel columns) of a half page
 _EIO = const(5)
 _DRAW_DUE = const(1)  # (StatusPage._due)
 _SEND_DUE = const(2)
+_INIT_DUE = const(3)  # (while no refresh is under way: a transfer failed, the next refresh sets the panel up first)
 # The characters the page can show (8 bytes of RAM each); any other code draws as '?'.
 GLYPHS = b" 0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZ-+./:%?"
 _UNKNOWN = const(43)  # index of '?' in GLYPHS
@@ -68,9 +70,10 @@ class StatusPage:
     fb.buffer that h % 2 says, to page h // 2 of the panel at columns 64 * (h % 2) ..). step(node) does one unit of
     work a call. A refresh starts every period_ms, every moving_period_ms while node.mode is RUNNING."""
 
-    def __init__(self, fb, show_half, period_ms, moving_period_ms):
+    def __init__(self, fb, show_half, reinit, period_ms, moving_period_ms):
         self.fb = fb
         self.show_half = show_half
+        self.reinit = reinit  # sets the panel up as build() did (or None): after a failure it may have lost power
         self.period_ms = period_ms
         self.moving_period_ms = moving_period_ms
         n = len(GLYPHS)
@@ -117,6 +120,17 @@ class StatusPage:
                 self._start = clock.ticks_add(self._start, wait) if late < wait else now
             else:
                 self._start = now
+            if self._due == _INIT_DUE:  # the last refresh stopped at a failed transfer
+                try:
+                    if self.reinit is not None:
+                        self.reinit()
+                except OSError:
+                    self.errors += 1
+                    return NOTHING  # still not answering (at its first byte, in well under a ms): again in a period
+                self._due = 0
+                self._dirty = 0xFFFF
+                self._half = 0
+                return INIT
             # each refresh sends one half more, in turn, changed or not: a panel that lost its RAM (a brown-out, a
             # byte the bus lost unnoticed) shows the whole page again within 16 refreshes (8 s at rest)
             self._dirty |= 1 << (self.refreshes & 15)
@@ -127,10 +141,13 @@ class StatusPage:
             self._due = 0
             try:
                 self.show_half(h)
-                self._dirty &= ~(1 << h)
-            except OSError:  # a loose wire, a display that stopped answering: the robot goes on without the page
+            except OSError:  # a loose wire, a display that stopped answering or lost power: the robot goes on
                 self.errors += 1
-                self._dirty = 0xFFFF  # what the panel shows is not known now: every half again
+                self._dirty = 0xFFFF  # what the panel shows is not known now: every half again,
+                self._due = _INIT_DUE  # after setting it up again, in the next refresh; none of this one's rest
+                self._half = -1
+                return PAGE
+            self._dirty &= ~(1 << h)
             self._next(h)
             return PAGE
         row = h >> 1
@@ -389,12 +406,13 @@ class I2cPages:
     got, and raises itself when nobody answers the address). Allocation-free when it succeeds: the command, the two
     views and the buffer list are made here."""
 
-    def __init__(self, i2c, addr, buffer):
-        self.addr = addr
+    def __init__(self, i2c, display):
+        self._display = display
+        self.addr = display.addr
         self._writeto = i2c.writeto
         self._writevto = i2c.writevto
         self._cmd = bytearray(b"\x00\x21\x00\x3f\x22\x00\x00")
-        mv = memoryview(buffer)
+        mv = memoryview(display.buffer)
         self._halves = [mv[:_HALF], mv[_HALF:2 * _HALF]]
         self._vec = [b"\x40", None]  # (the control byte, then the half's view)
 
@@ -411,6 +429,17 @@ class I2cPages:
         if self._writeto(self.addr, cmd) != 7 or self._writevto(self.addr, vec) != _HALF + 1:
             raise OSError(_EIO)
 
+    def reinit(self):
+        """The panel set up as build() left it: the driver's own initialisation (display on, charge pump, addressing:
+        a panel that lost power has none of them) and the 64 rows; the page's next refresh sends every half. About
+        6 ms of transfers (8.5 at the pessimistic end), in one unit: only after a failure. Raises OSError if the
+        display does not take it."""
+        d = self._display
+        d.fill(0)
+        d.init_display()  # (it ends with show(): page 0 cleared)
+        if self._writeto(self.addr, _PANEL_64) != len(_PANEL_64):
+            raise OSError(_EIO)
+
 
 def build(display, i2c):
     """The status page on an SSD1306 of 128 x 64 on `i2c` (display: ssd1306.SSD1306_I2C, or a stand-in with its
@@ -422,9 +451,9 @@ def build(display, i2c):
         d = display(WIDTH, 8, i2c)
         if i2c.writeto(d.addr, _PANEL_64) != len(_PANEL_64):
             return None
-        pages = I2cPages(i2c, d.addr, d.buffer)
+        pages = I2cPages(i2c, d)
         for h in range(2, HALVES):  # (the buffer is the driver's cleared page)
             pages.show(h)
     except OSError:
         return None
-    return StatusPage(d, pages.show, PERIOD_MS, MOVING_PERIOD_MS)
+    return StatusPage(d, pages.show, pages.reinit, PERIOD_MS, MOVING_PERIOD_MS)

@@ -345,7 +345,7 @@ class SlaveNode:
             self._tick_pass()
             return True
         if wait >= LINK_GUARD_US:  # received frames, only while they cannot delay the next tick
-            self.parser.pump(self._readinto, self._one, _RX_BYTES_PER_PASS)
+            self.parser.pump(self._readinto, self._one, _RX_BYTES_PER_PASS, False)
         return False
 
     def _tick_pass(self):

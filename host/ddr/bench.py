@@ -174,6 +174,7 @@ def master_figures():
         tag = "" if end == "central" else "_pessimistic"
         out["master_cpu_load_percent_wifi_oled" + tag] = round(r["load_percent"], 1)
         out["master_tick_overruns_wifi_oled" + tag] = r["overruns"]
+        out["master_tick_late_max_ms_wifi_oled" + tag] = round(r["tick_late_max_ms"], 2)
         out["master_oled_refreshes_per_s" + tag] = round(r["oled_refreshes_per_s"], 2)
     stop = netrun.stop_times()
     out["controller_closed_to_still_s"] = round(stop["closed"], 3)

@@ -144,7 +144,7 @@ def pump_cost(parser, stream, k):
     def run(n, _):
         for _ in range(n):
             readinto = io.BytesIO(stream).readinto
-            while parser.pump(readinto, one, 1 << 20):
+            while parser.pump(readinto, one, 1 << 20, False):
                 pass
 
     return best(run, 20) / k
@@ -259,7 +259,7 @@ _SPEED_CRAD = 2000  # the wheels at 20 rad/s (0.7 m/s) while a goal is timed
 
 
 def deliver(parser, data):
-    parser.pump(io.BytesIO(data).readinto, _one, 1 << 20)
+    parser.pump(io.BytesIO(data).readinto, _one, 1 << 20, False)
 
 
 def telemetry(tx, t_ms, speed_crad, counts, mode):
@@ -492,20 +492,20 @@ def master_rx(node, out, streams):
             for i in range(256):
                 request(M.SET_MODE, vals)
                 flush()
-                pump(readinto, one, nb)
+                pump(readinto, one, nb, True)
 
     def unanswered(n, _):
         for _ in range(n):
             for i in range(256):
                 request(M.SET_MODE, vals)
                 flush()
-                pump(empty, one, nb)
+                pump(empty, one, nb, True)
 
     readinto = io.BytesIO(acks).readinto
     for i in range(256):
         request(M.SET_MODE, vals)
         flush()
-        pump(readinto, one, nb)
+        pump(readinto, one, nb, True)
         if link.busy():
             raise RuntimeError("master calibration: an ACK did not answer the request it was built for")
     with_ack, bare = best_pair(answered, unanswered, 8)
@@ -762,15 +762,16 @@ def oled_paths(out, detail):
     of the 16 in detail (master_oled_line_<h>; row 1's right half composes nothing: its line is composed whole with
     the left half); master_oled_draw: a DRAW unit, the 8 cells of a half line blitted into the page buffer;
     master_oled_page: the Python side of one half page sent, I2cPages.show on a bus of Python stubs (the wire, and
-    SoftI2C's C, are master_oled_i2c: ddr.cpucal.OLED_PAGE_I2C_US)."""
+    SoftI2C's C, are master_oled_i2c: ddr.cpucal.OLED_PAGE_I2C_US); master_oled_init: the Python side of setting the
+    panel up again after a failed transfer (StatusPage's INIT unit)."""
     from master import goal as mgoal
     from master import oled
     from sim import oled_display as D
 
     bus = D.QuietI2c()
     display = D.SimDisplay(128, 8, bus)  # (one page high, as oled.build makes it)
-    pages = oled.I2cPages(bus, display.addr, display.buffer)
-    page = oled.StatusPage(display, pages.show, oled.PERIOD_MS, oled.MOVING_PERIOD_MS)
+    pages = oled.I2cPages(bus, display)
+    page = oled.StatusPage(display, pages.show, pages.reinit, oled.PERIOD_MS, oled.MOVING_PERIOD_MS)
     node = _OledNode(mgoal.Goal("zigzag", [0, 1, 2, 3, 4, 5]))
     node.goal.i = 3
     text = memoryview(page.text)
@@ -812,6 +813,9 @@ def oled_paths(out, detail):
     t_draw, t_point = best_pair(drawn, pointed, 400)
     out["master_oled_draw"] = t_draw - t_point
     out["master_oled_page"] = call_cost(pages.show, (7,))
+    # after a failed transfer: the driver's initialisation, the 64 rows, pages 1-7 cleared (its wire apart:
+    # master_oled_init_i2c, ddr.cpucal.OLED_INIT_I2C_US)
+    out["master_oled_init"] = call_cost(pages.reinit, ())
 
 
 def best_pair(f, g, n):

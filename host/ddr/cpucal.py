@@ -31,6 +31,11 @@ STORE_SAVE_US = {"central": 40000.0, "pessimistic": 80000.0}
 # bit times) was assumed at, ~365 kHz (3.4 ms, START/STOP and the byte loop included) central and ~250 kHz (5.0 ms)
 # pessimistic, give 1.82 and 2.68 ms. No callback runs meanwhile (the C loop never returns to the VM).
 OLED_PAGE_I2C_US = {"central": 1820.0, "pessimistic": 2680.0}
+# The wire time of setting the panel up again after a failed transfer (oled.I2cPages.reinit): the driver's 27
+# initialisation commands and the 6 of its show() as single-command writes (address + 2 bytes each), page 0's 128
+# bytes (with the address and control bytes), the 5-byte 64-row stream (with its address): 235 bytes of 9 bits,
+# 2,115 bit times at the same effective rates. Charged whole even for an attempt that fails at its first byte.
+OLED_INIT_I2C_US = {"central": 5800.0, "pessimistic": 8460.0}
 HEAPSIZE = "320k"
 
 
@@ -70,6 +75,7 @@ def table(measured):
         costs = _board(unix, f, end)
         costs["store_save"] = STORE_SAVE_US[end]
         costs["master_oled_i2c"] = OLED_PAGE_I2C_US[end]
+        costs["master_oled_init_i2c"] = OLED_INIT_I2C_US[end]
         board[end] = costs
     return {
         "about": "ESP8266 (160 MHz) microseconds per firmware path, the slave's and the master's (master_*); written "

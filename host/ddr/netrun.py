@@ -102,7 +102,8 @@ def master_load(cpu="central", oled=True, stream_hz=10, seconds=4.0):
     if r.node.mode != 3:  # RUNNING all along
         raise RuntimeError("the simulated robot stopped driving (mode %d, fault %d)" % (r.node.mode, r.node.fault))
     return {"load_percent": rep["load_percent"], "by_path_percent": rep["by_path_percent"],
-            "overruns": r.node.overruns - overruns,
+            "overruns": r.node.overruns - overruns, "tick_late_max_ms": rep["tick_late_max_us"] * 1e-3,
+            "tick_late_mean_ms": rep["tick_late_mean_us"] * 1e-3, "ticks_late_over_8ms": rep["ticks_late_over_8ms"],
             "oled_refreshes_per_s": ((r.node.oled.refreshes - refreshes) / seconds) if r.node.oled else 0.0}
 
 

@@ -86,7 +86,7 @@ def run_refresh(page, n):
 def test_one_unit_per_step_and_only_the_changed_half_pages_are_sent():
     n = known("running")
     sent = []
-    page = oled.StatusPage(D.SimDisplay(128, 8, D.QuietI2c()), sent.append, oled.PERIOD_MS, 500)
+    page = oled.StatusPage(D.SimDisplay(128, 8, D.QuietI2c()), sent.append, None, oled.PERIOD_MS, 500)
     units = [page.step(n) for _ in range(50)]
     # the first refresh sends every half page (the display's RAM is not known): a half line composed, drawn, sent
     assert units == [oled.LINE, oled.DRAW, oled.PAGE] * 16 + [oled.NOTHING] * 2 and sent == list(range(16))
@@ -145,7 +145,7 @@ def test_a_line_unit_composes_at_most_8_cells_its_draw_unit_their_half_of_the_bu
 
 def test_the_refresh_starts_every_period_and_a_late_one_starts_again_from_now():
     n = Node(SimClock(0))
-    page = oled.StatusPage(D.SimDisplay(128, 8, D.QuietI2c()), lambda h: None, 500, oled.MOVING_PERIOD_MS)
+    page = oled.StatusPage(D.SimDisplay(128, 8, D.QuietI2c()), lambda h: None, None, 500, oled.MOVING_PERIOD_MS)
 
     def refresh_at(ms):
         n.clock.advance_to(ms * 1000)
@@ -164,7 +164,7 @@ def test_the_refresh_starts_every_period_and_a_late_one_starts_again_from_now():
 
 def test_while_the_robot_drives_the_refresh_comes_every_moving_period():
     n = Node(SimClock(0))
-    page = oled.StatusPage(D.SimDisplay(128, 8, D.QuietI2c()), lambda h: None, 500, 2000)
+    page = oled.StatusPage(D.SimDisplay(128, 8, D.QuietI2c()), lambda h: None, None, 500, 2000)
     assert (page.period_ms, page.moving_period_ms) == (500, 2000)
     built = oled.build(D.SimDisplay, D.QuietI2c())
     assert (built.period_ms, built.moving_period_ms) == (oled.PERIOD_MS, oled.MOVING_PERIOD_MS) == (500, 2000)
@@ -310,3 +310,31 @@ def test_no_page_when_the_panel_does_not_take_its_64_row_setting():
     bus = D.SimI2c()
     bus.nack_after = probe.bytes + 2  # acknowledged; of the 5-byte command stream after it, 2 bytes only
     assert oled.build(D.SimDisplay, bus) is None
+
+
+def test_a_panel_that_lost_power_is_set_up_again_and_shows_the_page():
+    import framebuf
+
+    n = known("running")
+    bus = D.SimI2c()
+    page = oled.build(D.SimDisplay, bus)
+    for _ in range(50):
+        page.step(n)
+    bus.present = False  # its supply came loose: every transfer fails ...
+    n.clock.advance_to(n.clock.now_us + 2000000)
+    for _ in range(60):
+        page.step(n)
+    assert page.errors == 1 and page._half == -1  # one failure, and the rest of that refresh not tried
+    bus.power_cycle()  # ... and came back: off, in page addressing, its RAM noise
+    bus.present = True
+    assert bus.picture() == bytes(1024)
+    n.clock.advance_to(n.clock.now_us + 2000000)
+    units = [page.step(n)]
+    while page._half >= 0:
+        units.append(page.step(n))
+    assert units[0] == oled.INIT and units.count(oled.PAGE) == 16  # set up, then every half sent
+    ref = bytearray(1024)
+    f = framebuf.FrameBuffer(ref, 128, 64, framebuf.MONO_VLSB)
+    for row, line in enumerate(page_text(page)):
+        f.text(line, 0, 8 * row, 1)
+    assert bus.on and bus.horizontal and bus.settings[0xA8] == 63 and bus.picture() == bytes(ref)

@@ -222,7 +222,12 @@ def test_pump_sees_what_feed_sees(msgs, junk, limit):
     b, got_b = parser()
     src = _ByteSource(stream)
     one = bytearray(1)
-    while b.pump(src.readinto, one, limit):
+    while b.pump(src.readinto, one, limit, False):
         pass
+    c, got_c = parser()  # a frame a call, as the master reads
+    src = _ByteSource(stream)
+    while c.pump(src.readinto, one, limit, True):
+        pass
+    assert got_c == got_a and (c.frames, c.rejected()) == (a.frames, a.rejected())
     assert got_a == got_b
     assert (a.frames, a.rejected()) == (b.frames, b.rejected())

@@ -333,7 +333,7 @@ def alloc_run():
     parser = frame.Parser(ints.frame, M.SCHEMAS, M.SIZES)
     hb = M.Encoder()
     hb_fmt = M.FORMATS[M.HEARTBEAT]
-    # first frames of each length make their views once, outside the checks
+    # a first frame of each kind before the checks (its fixed-point formats loaded)
     link.send_speed(0, 0, 100)
     link.send_heartbeat(0, 0, 0, 0)
     slave.mode = M.ARMED
@@ -353,7 +353,7 @@ def alloc_run():
     micropython.heap_lock()
     try:
         for _ in range(20):
-            reads += parser.pump(readinto, one, 16)
+            reads += parser.pump(readinto, one, 16, True)
     finally:
         micropython.heap_unlock()
     # (an exception in the sink, a MemoryError too, would be caught by the parser and counted as rejected)

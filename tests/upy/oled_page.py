@@ -17,7 +17,8 @@ free0 = gc.mem_free()
 display = D.SimDisplay(128, 8, bus)
 gc.collect()
 free1 = gc.mem_free()
-page = oled.StatusPage(display, oled.I2cPages(bus, display.addr, display.buffer).show, oled.PERIOD_MS,
+pages = oled.I2cPages(bus, display)
+page = oled.StatusPage(display, pages.show, pages.reinit, oled.PERIOD_MS,
                        oled.MOVING_PERIOD_MS)
 gc.collect()
 free2 = gc.mem_free()
