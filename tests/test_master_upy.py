@@ -125,8 +125,8 @@ def wired():
     return _figures("node-wired", "whole master, no Wi-Fi, no display")
 
 
-# The master with Wi-Fi and the OLED, measured (docs/memory.md, "Master"): about 30.6 KB at board scale by the 1.55
-# rule (28.2 KB with the qstr pools computed for the board), against the 18 KB goal and the ~30-35 KB the board has
+# The master with Wi-Fi and the OLED, measured (docs/memory.md, "Master"): about 30.7 KB at board scale by the 1.55
+# rule (28.3 KB with the qstr pools computed for the board), against the 18 KB goal and the ~30-35 KB the board has
 # free after boot. Held here so it does not grow while it is cut down; the goal stays a strict expected failure
 # until it is met.
 WIFI_OLED_BOUND = 31 * 1024
@@ -149,7 +149,7 @@ def test_the_masters_names_fit_the_qstr_pools_the_board_makes_before_its_640_ent
     assert figures["board_pool_bytes"] == romfs.board_qstr_pools(POOL_ROOM) == 4496
 
 
-@pytest.mark.xfail(strict=True, reason="the master with Wi-Fi and the OLED needs about 30.6 KB at board scale, over "
+@pytest.mark.xfail(strict=True, reason="the master with Wi-Fi and the OLED needs about 30.7 KB at board scale, over "
                                        "the 18 KB goal (docs/memory.md): to be cut down")
 def test_the_whole_master_with_wifi_and_the_oled_uses_at_most_18_kb_at_board_scale(figures):
     assert figures["board_bytes"] <= romfs.BUDGET
