@@ -52,6 +52,9 @@ _HEARTBEAT_TICKS = const(10)  # 5 Hz at 50 Hz
 # times the longest unit, and a pass that read its fill leaves the rest waiting.
 _HOST_US = const(3000)
 _OLED_US = const(3000)
+# A pass handles every frame its read completes only when the tick is at least this far (two TELEMETRY frames at the
+# pessimistic end, ~10 ms, and some): nearer, one frame a pass, so that the tick is not held (docs/host-link.md)
+_FRAMES_US = const(12000)
 
 
 class MasterNode:
@@ -155,10 +158,11 @@ class MasterNode:
         """One main-loop pass; returns True when it ran the tick. Never raises."""
         try:
             clock = self.clock
-            if clock.ticks_diff(self._next, clock.ticks_us()) <= 0:
+            slack = clock.ticks_diff(self._next, clock.ticks_us())
+            if slack <= 0:
                 self._tick()
                 return True
-            busy = self.link.receive()
+            busy = self.link.receive(slack < _FRAMES_US)
             slack = clock.ticks_diff(self._next, clock.ticks_us())
             # the host link is asked even in a pass that read the slave: while the robot drives such passes may be
             # all there is between ticks, and its sockets must still be read at least every 100 ms (host_link.py)

@@ -72,10 +72,10 @@ class SlaveLink:
 
     # receiving ------------------------------------------------------------------------------------------------
 
-    def receive(self):
-        """Read what the UART holds, up to RX_BYTES_PER_PASS bytes or one whole frame, handled. Returns frame.pump's
-        count: under RX_BYTES_PER_PASS, the UART's ring is empty now."""
-        return self.parser.pump(self._readinto, self._one, RX_BYTES_PER_PASS, True)
+    def receive(self, one_frame):
+        """Read what the UART holds, up to RX_BYTES_PER_PASS bytes (or, with one_frame, up to the first whole frame),
+        frames handled. Returns frame.pump's count: under RX_BYTES_PER_PASS, the UART's ring is empty now."""
+        return self.parser.pump(self._readinto, self._one, RX_BYTES_PER_PASS, one_frame)
 
     def _on_frame(self, msg_id, seq, flags, body, n):
         # every frame from the slave shares one sequence space: a gap in it is a frame lost on the way

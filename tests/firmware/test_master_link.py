@@ -57,7 +57,7 @@ def link():
 
 
 def drain(lk):
-    while lk.receive():
+    while lk.receive(True):
         pass
 
 

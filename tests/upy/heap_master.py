@@ -341,7 +341,7 @@ def alloc_run():
     slave.sp[1] = -7.25
     for _ in range(4):
         slave.telemetry()
-    while link.receive():
+    while link.receive(True):
         pass
     assert link.telemetry == 4, link.telemetry
 
@@ -367,7 +367,7 @@ def alloc_run():
     uart.queue(slave.tx.encode(M.ACK, (M.SET_MODE, link._req_seq, M.OK)))
     micropython.heap_lock()
     try:
-        while link.receive():
+        while link.receive(True):
             pass
     finally:
         micropython.heap_unlock()
@@ -395,7 +395,7 @@ def alloc_run():
     gc.disable()
     print("heap_master telemetry before:")
     micropython.mem_info(1)
-    while link.receive():
+    while link.receive(True):
         pass
     print("heap_master telemetry after:")
     micropython.mem_info(1)
