@@ -45,11 +45,6 @@ def hmac_sha256(pad, *parts):
     return hashlib.sha256(pad[1] + h.digest()).digest()
 
 
-def hmac_key(key, msg):
-    """Plain HMAC-SHA256(key, msg) (tests check it against the RFC 4231 vectors)."""
-    return hmac_sha256(pads(key), msg)
-
-
 class Verifier:
     """One connection's side: its nonce and the last counter accepted (the caller counts the refusals)."""
 

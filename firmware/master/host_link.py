@@ -284,11 +284,6 @@ class HostLink:
             node.stop()
             self._disarm_when_still = True
 
-    def close(self):
-        for c in self.conns:
-            c.closed = True
-        self._drop_closed()
-
     # sending --------------------------------------------------------------------------------------------------
 
     def _send(self, c, msg_id, values):

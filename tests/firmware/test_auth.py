@@ -22,7 +22,7 @@ def hexs(b):
 
 def test_hmac_sha256_matches_rfc_4231():
     for key, data, want in RFC4231:
-        assert hexs(auth.hmac_key(key, data)) == want
+        assert hexs(auth.hmac_sha256(auth.pads(key), data)) == want
 
 
 def test_hmac_sha256_matches_cpythons_hmac_where_there_is_one():
@@ -34,7 +34,7 @@ def test_hmac_sha256_matches_cpythons_hmac_where_there_is_one():
     for n in (1, 31, 32, 64):
         key = bytes(range(n))
         for data in (b"", b"x", bytes(range(200))):
-            assert auth.hmac_key(key, data) == hmac.new(key, data, hashlib.sha256).digest()
+            assert auth.hmac_sha256(auth.pads(key), data) == hmac.new(key, data, hashlib.sha256).digest()
 
 
 def signed(msg_id, values, counter, pad=None, nonce=NONCE, seq=0, tamper=None):
