@@ -54,7 +54,9 @@ class MasterSim:
         self.exact_passes = exact_passes
         self.t_us = 0.0
         self._bg_next = 0.0
-        self._late = []  # how late each tick started (us after it was due), since the last cpu_reset
+        # how late the ticks started (us after they were due) since the last cpu_reset: most, sum, count, over 8 ms
+        # (running figures, not a list: `ddr sim serve` runs for as long as it is left)
+        self._late = [0.0, 0.0, 0, 0]
         self.last_tick_us = 0.0
         self._frames = []
         parser = self.node.link.parser
@@ -113,7 +115,11 @@ class MasterSim:
         cpu.polled += 1
         c = cpu.charge
         if ticked:
-            self._late.append(t - due)
+            late = self._late
+            late[0] = max(late[0], t - due)
+            late[1] += t - due
+            late[2] += 1
+            late[3] += t - due > 8000.0
             work = c("master_tick_" + node.follower.name if running or node.mode == RUNNING else "master_tick_idle")
         else:
             work = self.costs["master_pass_idle"]
@@ -151,10 +157,10 @@ class MasterSim:
         return {"elapsed_s": elapsed * 1e-6, "load_percent": 100.0 * main / elapsed if elapsed else 0.0,
                 "by_path_percent": {k: 100.0 * v / elapsed for k, v in sorted(self.cpu.main_us.items())}
                 if elapsed else {}, "passes": self.cpu.passes, "polled": self.cpu.polled,
-                "tick_late_max_us": max(self._late) if self._late else 0.0,
-                "tick_late_mean_us": sum(self._late) / len(self._late) if self._late else 0.0,
-                "ticks_late_over_8ms": sum(1 for v in self._late if v > 8000.0), "ticks": len(self._late)}
+                "tick_late_max_us": self._late[0],
+                "tick_late_mean_us": self._late[1] / self._late[2] if self._late[2] else 0.0,
+                "ticks_late_over_8ms": self._late[3], "ticks": self._late[2]}
 
     def cpu_reset(self):
         self.cpu.reset(self.t_us)
-        self._late = []
+        self._late = [0.0, 0.0, 0, 0]

@@ -432,11 +432,9 @@ class I2cPages:
     def reinit(self):
         """The panel set up as build() left it: the driver's own initialisation (display on, charge pump, addressing:
         a panel that lost power has none of them) and the 64 rows; the page's next refresh sends every half. About
-        6 ms of transfers (8.5 at the pessimistic end), in one unit: only after a failure. Raises OSError if the
-        display does not take it."""
-        d = self._display
-        d.fill(0)
-        d.init_display()  # (it ends with show(): page 0 cleared)
+        6 ms of transfers and 7.5 of Python (8.5 and 9 at the pessimistic end), in one unit: only after a failure.
+        Raises OSError if the display does not take it."""
+        self._display.init_display()  # (it ends with fill(0) and show(): page 0 cleared)
         if self._writeto(self.addr, _PANEL_64) != len(_PANEL_64):
             raise OSError(_EIO)
 

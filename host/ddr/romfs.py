@@ -3,6 +3,7 @@
 # On the FLASH_2M_ROMFS firmware the image is mounted at /rom at boot, with /rom and /rom/lib on sys.path, and its
 # .mpy files execute in place from flash. The board still runs main.py (and boot.py) from its own filesystem, never
 # from /rom, so those destinations are written beside the image, for `mpremote cp` (docs/memory.md).
+import hashlib
 import os
 import runpy
 import shutil
@@ -179,20 +180,28 @@ def _qstrs(out, label):
     return int(f["n_qstr"]), int(f["n_total_bytes"]) - int(f["n_str_data_bytes"])
 
 
+# (image digest, modules) -> firmware_names': the same image counted once (smallest_heap runs heap_use ten times)
+_NAMES = {}  # type: dict
+
+
 def firmware_names(board, image, modules):
     """How many names the firmware interns when `modules` (those a heap run loaded from its image: board.py too in
     a whole board's run) are imported into an interpreter that has interned almost nothing of its own
     (tests/upy/romfs_modules.py), plus main.py's file name: as on the board, where the first name interned is the
-    firmware's. Names romfs_modules.py itself interned first (a dozen: gc, sys, name, ...) are not counted. An overestimate by the names the ESP8266 firmware has
-    built in and the unix port has not (its network module, SoftI2C, the frozen ssd1306: about 40, docs/memory.md)."""
+    firmware's. Names romfs_modules.py itself interned first (a dozen: gc, sys, name, ...) are not counted. An
+    overestimate by the names the ESP8266 firmware has built in and the unix port has not (its network module,
+    SoftI2C, the frozen ssd1306: about 40, docs/memory.md)."""
     if not modules:
         return 0
-    out = _run([tool("micropython"), "-X", "heapsize=%d" % MEASURE_HEAPSIZE, str(UPY / "romfs_modules.py"),
-                str(image)] + list(modules), "the firmware's names from its image",
-               dict(os.environ, MICROPYPATH=str(UPY)))
-    counts = [int(ln.split("n_qstr=")[1].split(",")[0]) for ln in out.splitlines() if ln.startswith("qstr pool:")]
-    # + "main.py", the file the board compiles first (its other names are board.py's or built in)
-    return counts[-1] - counts[0] + 1
+    key = (hashlib.sha256(Path(image).read_bytes()).hexdigest(), tuple(sorted(modules)))
+    if key not in _NAMES:
+        out = _run([tool("micropython"), "-X", "heapsize=%d" % MEASURE_HEAPSIZE, str(UPY / "romfs_modules.py"),
+                    str(image)] + list(modules), "the firmware's names from its image",
+                   dict(os.environ, MICROPYPATH=str(UPY)))
+        counts = [int(ln.split("n_qstr=")[1].split(",")[0]) for ln in out.splitlines() if ln.startswith("qstr pool:")]
+        # + "main.py", the file the board compiles first (its other names are board.py's or built in)
+        _NAMES[key] = counts[-1] - counts[0] + 1
+    return _NAMES[key]
 
 
 def _live_floats(out, script="heap_slave", when=""):
