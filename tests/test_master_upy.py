@@ -103,6 +103,8 @@ def _figures(what, title):
     scale = romfs.UNIX_PER_BOARD
     print("\n%s from ROMFS: unix bytes used (of them boxed floats) -> board scale (floats out, /%.2f)" % (title, scale))
     for label, used, floats in (("modules", "used_modules", "float_bytes_modules"),
+                                ("  + the node, the settings' modules still loaded (the boot)", "used_boot",
+                                 "float_bytes_boot"),
                                 ("modules + node", "used_node", "float_bytes_node"),
                                 ("  while a MAX_POINTS-vertex circle is built", "used_path", "float_bytes_path"),
                                 ("modules + node + MAX_POINTS-vertex path goal", "used_built", "float_bytes_built"),
@@ -138,7 +140,9 @@ POOL_ROOM = 620
 
 def test_the_whole_master_with_a_path_goal_loads_runs_and_stays_under_its_bound(figures):
     fig = figures
-    assert fig["modules"] == 19 and fig["path_n"] == MAX_POINTS and fig["ticks"] >= 250, fig
+    # 19 modules at the boot; config and store dropped once the node is built (board.unload_settings)
+    assert fig["modules_boot"] == 19 and fig["modules"] == 17, fig
+    assert fig["path_n"] == MAX_POINTS and fig["ticks"] >= 250, fig
     assert fig["image_heap"] > 0 and fig["helper"] > 0
     assert fig["used_modules"] < fig["used_node"] < fig["used_built"] <= fig["used_peak"], fig
     assert fig["board_bytes"] <= WIFI_OLED_BOUND, fig
@@ -156,7 +160,8 @@ def test_the_whole_master_with_wifi_and_the_oled_uses_at_most_18_kb_at_board_sca
 
 
 def test_the_master_without_wifi_or_display_uses_at_most_18_kb_at_board_scale(wired):
-    assert wired["modules"] == 15 and wired["path_n"] == MAX_POINTS and wired["ticks"] >= 250, wired
+    assert wired["modules_boot"] == 15 and wired["modules"] == 13, wired
+    assert wired["path_n"] == MAX_POINTS and wired["ticks"] >= 250, wired
     assert wired["board_bytes"] <= romfs.BUDGET, wired
     assert (wired["used_path"] - wired["float_bytes_path"]) / romfs.UNIX_PER_BOARD <= romfs.BUDGET, wired
 

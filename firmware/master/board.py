@@ -9,6 +9,7 @@
 # is raised at the first branch the VM takes, and that must lie inside run()'s try.
 import gc
 import os
+import sys
 import time
 
 import machine
@@ -150,6 +151,20 @@ def _collect():
         gc.collect()
 
 
+def unload_settings():
+    """The settings' modules serve the boot only: the node keeps the dict config.merged made, and nothing reads
+    them after. Dropped from sys.modules and from their package once the node is built, their functions and tables
+    (about 1.9 KB at board scale, docs/memory.md) go back to the heap; a node built again imports them again."""
+    import master
+
+    for name in ("config", "store"):
+        sys.modules.pop("master." + name, None)
+        try:
+            delattr(master, name)
+        except AttributeError:
+            pass
+
+
 def start(uart, net):
     """The node on this board's UART and clock, with the settings of master.json, and the host link on `net`
     (wifi()'s). Its modules are imported here, after the REPL has let go of UART0: importing them is the slow part
@@ -162,6 +177,8 @@ def start(uart, net):
         node = MasterNode(uart, time, store.load(_SETTINGS))
     except Exception:  # (a second failure, with the defaults, goes to run(): a retry in a second)
         node = MasterNode(uart, time, None)
+    del store  # (the last reference but sys.modules and the package's)
+    unload_settings()
     if net is not None:
         from master.host_link import HostLink
 

@@ -16,7 +16,6 @@ except ImportError:  # CPython
         return x
 
 from common import messages as M
-from master import config as config_mod
 from master.follow import Follower
 from master.goal import DONE, STUCK, Planner
 from master.kinematics import Geometry
@@ -61,8 +60,10 @@ class MasterNode:
     reraise = False  # tests: poll() re-raises instead of faulting
 
     def __init__(self, uart, clock, overrides):
+        from master import config  # (boot only: board.start() drops it once the node is built)
+
         self.clock = clock
-        cfg = config_mod.merged(overrides)
+        cfg = config.merged(overrides)
         self.cfg = cfg
         self.geometry = Geometry(cfg["wheel_radius_l_m"], cfg["wheel_radius_r_m"], cfg["wheel_separation_m"])
         self.w_max = cfg["w_max_rad_s"]

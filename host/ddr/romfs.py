@@ -243,17 +243,20 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
         env = dict(os.environ, MICROPYPATH=":".join(path))
         out = _run([tool("micropython"), "-X", "heapsize=%d" % heapsize, str(UPY / (script + ".py")), what] + args,
                    "the %s %s heap run from %s at heapsize %d" % (board, what, deploy, heapsize), env)
-        loaded = [ln.split()[2] for ln in out.splitlines() if ln.startswith(script + " module ")]
+        # (a module may be listed twice, or only at the boot: the master drops its settings' modules after it)
+        loaded = sorted({ln.split()[2] for ln in out.splitlines() if ln.startswith(script + " module ")})
         names = firmware_names(board, args[0], loaded) if deploy == "romfs" else 0
     line = [s for s in out.splitlines() if s.startswith("%s %s: ok;" % (script, what))]
     if not line:
         raise DdrError("the %s %s heap run from %s printed no figures: %s" % (board, what, deploy, out.strip()[-200:]))
     figures = {k: int(v) for k, v in (kv.split("=") for kv in line[0].split(";", 1)[1].split())}
     figures["float_bytes"] = _live_floats(out, script) * UNIX_BLOCK_BYTES
-    for when in ("modules", "node", "path", "built"):  # heap_master.py's earlier maps
+    for when in ("modules", "boot", "node", "path", "built"):  # heap_master.py's earlier maps
         if "%s layout %s:" % (script, when) in out:
             figures["float_bytes_" + when] = _live_floats(out, script, " " + when) * UNIX_BLOCK_BYTES
     used = max(figures["used_built"], figures["used_peak"]) - figures["float_bytes"]
+    if "used_boot" in figures:  # the master's boot, before its settings' modules are dropped (board.unload_settings)
+        used = max(used, figures["used_boot"] - figures["float_bytes_boot"])
     figures["board_bytes"] = int(round(used / UNIX_PER_BOARD))
     # the cross-check with the qstr pools computed for the board instead of scaled from the run's (whose first pools
     # hold the harness's own names, and whose doublings fall elsewhere)

@@ -9,7 +9,7 @@
 #          largest of the collected samples while it runs), and `helper`: the stand-in slave's own objects, left out
 #          of them all.
 #          The UART stand-in (its 256-byte ring, like the board's rxbuf) counts as the firmware's. The master as the
-#          board runs it with Wi-Fi and a display: the host link (a key, one client streaming POSE at 10 Hz) and the
+#          board runs it with Wi-Fi and a display: the host link (a key, its two clients each streaming POSE at 10 Hz) and the
 #          OLED page (on sim/oled_display's SSD1306) are built with the node.
 #   node-wired: the same without Wi-Fi and without a display (neither module imported).
 #   alloc: the slave link's receive and send paths: Parser.pump of TELEMETRY, SlaveLink.receive of HEARTBEAT and
@@ -234,11 +234,16 @@ def node_run(image, wired=False):
     gc.collect()
     f = gc.mem_free()
     client = F.Socket()
-    listener = F.Listener([client])
+    observer = F.Socket()  # the second client the link admits (_MAX_CLIENTS): read-only, streaming too
+    listener = F.Listener([observer, client])  # (accepted from the end: `client` first)
     i2c = D.QuietI2c()
     gc.collect()
     helper += f - gc.mem_free()
     node = N.MasterNode(uart, clock, None)
+    used_boot = used(free0, "heap_master layout boot:") - helper  # the settings' modules still loaded
+    modules_boot = firmware_modules(image)  # (printed: the names they interned stay, romfs.firmware_names)
+    config = store = None
+    board.unload_settings()  # as board.start() does once the node is built
     if not wired:  # as the board runs it: the host link on Wi-Fi with a key, and the OLED page on its display
         node.host = host_link.HostLink(node, listener, auth.pads(bytes(32)), lambda n: bytes(n), 500, None)
         node.oled = oled.build(D.SimDisplay, i2c)
@@ -246,13 +251,15 @@ def node_run(image, wired=False):
     t = run_ms(node, slave, clock, 0, 400)  # BOOT: the slave heard, disarmed, its decode mode read
     assert node.mode == N.IDLE, (node.mode, node.fault, slave.frames)
     if not wired:
-        assert node.host.clients == 1 and node.oled.refreshes > 0
+        t = run_ms(node, slave, clock, t, t + 300)  # (the link looks for a new connection every 250 ms)
+        assert node.host.clients == 2 and node.oled.refreshes > 0, node.host.clients
         stream = bytearray(frame.MAX_WIRE)
         w = frame.encode(0x43, 0, bytes((10,)), 1, M.SCHEMAS[0x43], stream, 0, 0)  # STREAM (host_messages)
-        client.feed(bytes(stream[:w]))  # the client asks for 10 Hz telemetry (its frames are the helper's)
+        client.feed(bytes(stream[:w]))  # each client asks for 10 Hz telemetry (its frames are the helper's)
+        observer.feed(bytes(stream[:w]))
         stream = None
         t = run_ms(node, slave, clock, t, t + 100)
-        assert node.host.conns[0].rate_hz == 10, node.host.frames
+        assert [c.rate_hz for c in node.host.conns] == [10, 10], node.host.frames
     node.arm()
     t = run_ms(node, slave, clock, t, t + 200)
     assert node.mode == N.ARMED and slave.mode == M.ARMED, (node.mode, node.fault, slave.mode)
@@ -285,7 +292,7 @@ def node_run(image, wired=False):
     assert s > 4.0, s  # most of the way round (6.3 m)
     assert node.link.telemetry >= RUN_TICKS, node.link.telemetry
     if not wired:
-        assert client.written > 40 * 30, client.written  # POSE frames went out, 10 a second
+        assert client.written > 40 * 30 and observer.written > 40 * 30, (client.written, observer.written)
         assert i2c.writes > 0
     modules = firmware_modules(image)
     # the heap's block map (one letter a block, F a float): the host counts the floats still alive, which the
@@ -296,9 +303,11 @@ def node_run(image, wired=False):
     print("heap_master qstr end:")
     micropython.qstr_info()
     print("heap_master node%s: ok; heap_total=%d free_start=%d image_heap=%d free0=%d helper=%d used_modules=%d "
-          "used_node=%d used_path=%d used_built=%d used_peak=%d used_end=%d low_water=%d ticks=%d modules=%d "
-          "path_n=%d" % ("-wired" if wired else "", heap_total, free_start, image_heap, free0, helper, used_modules, used_node, used_path,
-                          used_built, max(used_peak, used_end), used_end, free0 - low - helper, node.ticks, modules,
+          "used_boot=%d used_node=%d used_path=%d used_built=%d used_peak=%d used_end=%d low_water=%d ticks=%d "
+          "modules_boot=%d modules=%d path_n=%d" % ("-wired" if wired else "", heap_total, free_start, image_heap, free0,
+                                                   helper, used_modules, used_boot, used_node, used_path,
+                          used_built, max(used_peak, used_end), used_end, free0 - low - helper, node.ticks,
+                          modules_boot, modules,
                           paths.MAX_POINTS))
 
 

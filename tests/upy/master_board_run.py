@@ -63,6 +63,14 @@ def escape():
     print("master_board_run escape: ok; the jumper leaves the REPL on UART0")
 
 
+def dropped():
+    """The settings' modules are gone once the node is built (board.unload_settings): their heap is the loop's."""
+    import master
+
+    for name in ("config", "store"):
+        assert "master." + name not in sys.modules and not hasattr(master, name), name
+
+
 def gaps(times):
     return ",".join("%d" % (times[i] - times[i - 1]) for i in range(1, len(times)))
 
@@ -72,6 +80,7 @@ def settings():
     assert world.log == BOOT_LOG, world.log
     beats, ids = heartbeats()
     assert set(ids) == {M.HEARTBEAT}, ids  # the slave is never heard: BOOT sends heartbeats only
+    dropped()
     print("master_board_run settings: ok; heartbeats=%d gaps_ms=%s" % (len(beats), gaps(beats)))
 
 
@@ -84,6 +93,7 @@ def faults():
     restart = [i for i in range(1, len(beats)) if beats[i] < beats[i - 1]]  # the new node's uptime starts again
     assert len(restart) == 1, beats
     k = restart[0]
+    dropped()  # (the rebuilt node imported them again)
     print("master_board_run faults: ok; heartbeats=%d before=%d after=%d gaps_ms=%s"
           % (len(beats), k, len(beats) - k, gaps(beats)))
 
