@@ -157,12 +157,10 @@ def unload_settings():
     (about 1.9 KB at board scale, docs/memory.md) go back to the heap; a node built again imports them again."""
     import master
 
+    names = master.__dict__  # (the package's globals: the ESP8266 build has no delattr, MICROPY_PY_DELATTR_SETATTR 0)
     for name in ("config", "store"):
         sys.modules.pop("master." + name, None)
-        try:
-            delattr(master, name)
-        except AttributeError:
-            pass
+        names.pop(name, None)
 
 
 def start(uart, net):
