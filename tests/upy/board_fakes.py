@@ -2,25 +2,40 @@
 # simulator (on the board these are built into the firmware image and cost no heap).
 from array import array
 
-MASK = (1 << 30) - 1
+MASK = (1 << 30) - 1  # (folded when compiled: a small int at run time)
+_HALF = 1 << 29
 
 
 class Clock:
+    """time's ticks: values in [0, 2**30), as the board's. No intermediate leaves the small-int range of a 31-bit
+    build (-2**30 .. 2**30 - 1): on one configured like the ESP8266 (docs/memory.md) the stand-in would otherwise
+    make a big int on every call past the wrap, heap the board's C ticks never take."""
+
     def __init__(self, start):
         self.now_us = 0
         self._offset = start
 
     def ticks_us(self):
-        return (self.now_us + self._offset) & MASK
+        return self.ticks_add(self._offset, self.now_us)
 
     def ticks_ms(self):
-        return ((self.now_us + self._offset) // 1000) & MASK
+        off = self._offset
+        return self.ticks_add(off // 1000, (self.now_us + off % 1000) // 1000)  # (the same as (us + off) // 1000)
 
     def ticks_diff(self, new, old):
-        return ((new - old + (1 << 29)) & MASK) - (1 << 29)
+        d = new - old
+        if d >= _HALF:
+            return d - _HALF - _HALF
+        if d < -_HALF:
+            return d + _HALF + _HALF
+        return d
 
     def ticks_add(self, t, d):
-        return (t + d) & MASK
+        if d >= 0:
+            w = t - (MASK - d) - 1  # t + d - 2**30
+            return w if w >= 0 else t + d
+        s = t + d
+        return s if s >= 0 else s + MASK + 1
 
     def advance_to(self, t_us):
         self.now_us = t_us

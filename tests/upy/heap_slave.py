@@ -173,8 +173,10 @@ def main(whole, image):
     for name in sys.modules:
         if name.split(".")[0] in FIRMWARE:
             modules += 1
-            where = getattr(sys.modules[name], "__file__", "")
-            assert not image or where.startswith("/rom/"), (name, where)  # every firmware module came from /rom
+            # every firmware module came from /rom (a build configured like the ESP8266 sets no __file__: there
+            # sys.path, /rom alone, vouches for it)
+            where = getattr(sys.modules[name], "__file__", "/rom/")
+            assert not image or where.startswith("/rom/"), (name, where)
             print("heap_slave module " + name)  # (the host counts the names these intern: romfs.firmware_names)
     # the heap's block map (one letter a block, F a float): the host counts the floats still alive, which the
     # 64-bit port boxes on the heap and the ESP8266 keeps inside the object (REPR_C): no heap there

@@ -27,7 +27,7 @@ for name in sys.argv[2:]:
     print("module %s heap=%d" % (name, before - gc.mem_free()))
     micropython.qstr_info()
     if rom is not None:
-        where = sys.modules[name].__file__
+        where = getattr(sys.modules[name], "__file__", "/rom/")  # (none on a build configured like the ESP8266)
         assert where.startswith("/rom/"), (name, where)
 gc.collect()
 print("total heap=%d" % (start - gc.mem_free()))

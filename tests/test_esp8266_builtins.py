@@ -2,12 +2,13 @@
 # whole; ports/esp8266/mpconfigport.h (v1.28.0) turns these items of it off again, so code that calls one passes
 # every test here and raises NameError or AttributeError on the board (a `delattr` did, in a boot path, until a
 # 32-bit build configured like the port ran it: docs/memory.md, "A 32-bit build configured like the board").
+# (CPython only: it reads the sources; tests/firmware/ is run under the unix port too, tests/upy_runner.py)
 import ast
 from pathlib import Path
 
 import pytest
 
-FIRMWARE = Path(__file__).resolve().parents[2] / "firmware"
+FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 BOARD_CODE = sorted(p for d in ("common", "master", "slave") for p in (FIRMWARE / d).glob("*.py")
                     if p.name != "manifest.py")
 
