@@ -108,8 +108,11 @@ def _figures(what, title):
                                 ("modules + node", "used_node", "float_bytes_node"),
                                 ("  while a MAX_POINTS-vertex circle is built", "used_path", "float_bytes_path"),
                                 ("modules + node + MAX_POINTS-vertex path goal", "used_built", "float_bytes_built"),
-                                ("peak while following it", "used_peak", "float_bytes")):
-        print("  %s: %d (%d) -> %.0f" % (label, fig[used], fig[floats], (fig[used] - fig[floats]) / scale))
+                                ("peak while following it", "used_peak", "float_bytes"),
+                                ("  while a new one is built, the old one running (a host's)", "used_replan",
+                                 "float_bytes_replan")):
+        if fig[used]:
+            print("  %s: %d (%d) -> %.0f" % (label, fig[used], fig[floats], (fig[used] - fig[floats]) / scale))
     print("  cross-check, the qstr pools computed for the board (%d names: %d B) instead of the run's (%d B "
           "scaled): %d" % (fig["names"], fig["board_pool_bytes"], fig["unix_pool_bytes"], fig["board_bytes_pools"]))
     return fig

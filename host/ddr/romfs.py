@@ -251,12 +251,13 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
         raise DdrError("the %s %s heap run from %s printed no figures: %s" % (board, what, deploy, out.strip()[-200:]))
     figures = {k: int(v) for k, v in (kv.split("=") for kv in line[0].split(";", 1)[1].split())}
     figures["float_bytes"] = _live_floats(out, script) * UNIX_BLOCK_BYTES
-    for when in ("modules", "boot", "node", "path", "built"):  # heap_master.py's earlier maps
+    for when in ("modules", "boot", "node", "path", "replan", "built"):  # heap_master.py's earlier maps
         if "%s layout %s:" % (script, when) in out:
             figures["float_bytes_" + when] = _live_floats(out, script, " " + when) * UNIX_BLOCK_BYTES
     used = max(figures["used_built"], figures["used_peak"]) - figures["float_bytes"]
-    if "used_boot" in figures:  # the master's boot, before its settings' modules are dropped (board.unload_settings)
-        used = max(used, figures["used_boot"] - figures["float_bytes_boot"])
+    for when in ("boot", "replan"):  # the master's boot, its settings' modules still loaded (board.unload_settings),
+        if figures.get("used_" + when):  # and a new goal planned while one runs (Wi-Fi: the host's)
+            used = max(used, figures["used_" + when] - figures["float_bytes_" + when])
     figures["board_bytes"] = int(round(used / UNIX_PER_BOARD))
     # the cross-check with the qstr pools computed for the board instead of scaled from the run's (whose first pools
     # hold the harness's own names, and whose doublings fall elsewhere)

@@ -41,12 +41,15 @@ _free0 = 0
 _path_peak = 0
 
 
+_stage = "heap_master layout path:"
+
+
 def _measured_init(self, xs, ys, speeds):
     global _path_peak
     _real_init(self, xs, ys, speeds)
     gc.collect()
     _path_peak = _free0 - gc.mem_free()
-    print("heap_master layout path:")
+    print(_stage)
     micropython.mem_info(1)
     print("heap_master layout end")
 
@@ -292,11 +295,27 @@ def node_run(image, wired=False):
     assert node.mode == N.RUNNING and node.crashes == 0 and node.overruns == 0, (node.mode, node.fault)
     s = g.legs[len(g.legs) - 1].s
     assert s > 4.0, s  # most of the way round (6.3 m)
+    g = None
+    used_replan = 0
+    if not wired:  # a host's CURVE frame while the goal runs: the heap while the new path is built, the old alive
+        global _stage
+        _stage = "heap_master layout replan:"
+        _real_init = paths.Path.__init__
+        paths.Path.__init__ = _measured_init
+        path = paths.circle(1.0, *node.pose())
+        paths.Path.__init__ = _real_init
+        _real_init = None
+        used_replan = _path_peak - helper
+        assert node.go(node.planner.curve(node.pose(), path, "circle")) == M.OK
+        path = None
+        t = run_ms(node, slave, clock, t, t + 200)
+        assert node.mode == N.RUNNING and node.crashes == 0, (node.mode, node.fault)
     assert node.link.telemetry >= RUN_TICKS, node.link.telemetry
     if not wired:
         assert client.written > 40 * 30 and observer.written > 40 * 30, (client.written, observer.written)
         assert i2c.writes > 0
     modules = firmware_modules(image)
+    gc.collect()
     # the heap's block map (one letter a block, F a float): the host counts the floats still alive, which the
     # 64-bit port boxes on the heap and the ESP8266 keeps inside the object (REPR_C): no heap there
     print("heap_master layout:")
@@ -305,9 +324,9 @@ def node_run(image, wired=False):
     print("heap_master qstr end:")
     micropython.qstr_info()
     print("heap_master node%s: ok; heap_total=%d free_start=%d image_heap=%d free0=%d helper=%d used_modules=%d "
-          "used_boot=%d used_node=%d used_path=%d used_built=%d used_peak=%d used_end=%d low_water=%d ticks=%d "
+          "used_boot=%d used_node=%d used_path=%d used_replan=%d used_built=%d used_peak=%d used_end=%d low_water=%d ticks=%d "
           "modules_boot=%d modules=%d path_n=%d" % ("-wired" if wired else "", heap_total, free_start, image_heap, free0,
-                                                   helper, used_modules, used_boot, used_node, used_path,
+                                                   helper, used_modules, used_boot, used_node, used_path, used_replan,
                           used_built, max(used_peak, used_end), used_end, free0 - low - helper, node.ticks,
                           modules_boot, modules,
                           paths.MAX_POINTS))
