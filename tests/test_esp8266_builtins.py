@@ -1,7 +1,8 @@
 # The firmware uses nothing the ESP8266 build leaves out. The unix port the tests run on has the EXTRA feature level
-# whole; ports/esp8266/mpconfigport.h (v1.28.0) turns these items of it off again, so code that calls one passes
-# every test here and raises NameError or AttributeError on the board (a `delattr` did, in a boot path, until a
-# 32-bit build configured like the port ran it: docs/memory.md, "A 32-bit build configured like the board").
+# whole; ports/esp8266/mpconfigport.h (v1.28.0) turns these items of it off again, so code that uses one passes
+# every test here and raises NameError or AttributeError on the board, or, for __setattr__ and __delattr__ methods,
+# is silently not called there. Each item was checked missing on a 32-bit build configured like the port
+# (tests/esp8266like/, docs/memory.md "A 32-bit build configured like the board").
 # (CPython only: it reads the sources; tests/firmware/ is run under the unix port too, tests/upy_runner.py)
 import ast
 from pathlib import Path
@@ -12,8 +13,11 @@ FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 BOARD_CODE = sorted(p for d in ("common", "master", "slave") for p in (FIRMWARE / d).glob("*.py")
                     if p.name != "manifest.py")
 
-# MICROPY_PY_DELATTR_SETATTR, _BUILTINS_COMPILE, _EXECFILE, _COMPLEX, _NOTIMPLEMENTED; MICROPY_MODULE___FILE__
-NAMES = {"delattr", "setattr", "compile", "execfile", "complex", "NotImplemented", "__file__"}
+# MICROPY_PY_BUILTINS_COMPILE, _EXECFILE, _COMPLEX, _NOTIMPLEMENTED; MICROPY_MODULE___FILE__ (delattr and setattr
+# stay: MICROPY_CPYTHON_COMPAT has them)
+NAMES = {"compile", "execfile", "complex", "NotImplemented", "__file__"}
+# MICROPY_PY_DELATTR_SETATTR: a class's own __setattr__ / __delattr__ is never called
+HOOKS = {"__setattr__", "__delattr__"}
 # MICROPY_PY_BUILTINS_STR_CENTER, _STR_PARTITION, _STR_SPLITLINES, _SLICE_INDICES (on any object: a false alarm
 # costs a rename, a miss costs a board)
 METHODS = {"center", "partition", "rpartition", "splitlines", "indices"}
@@ -30,6 +34,8 @@ def missing_on_the_board(source, filename="<firmware>"):
     for node in ast.walk(ast.parse(source, filename)):
         if isinstance(node, ast.Name) and node.id in NAMES:
             found.append((node.lineno, node.id))
+        elif isinstance(node, ast.FunctionDef) and node.name in HOOKS:
+            found.append((node.lineno, "def " + node.name))
         elif isinstance(node, ast.Attribute):
             if node.attr in METHODS:
                 found.append((node.lineno, "." + node.attr))
@@ -43,9 +49,10 @@ def missing_on_the_board(source, filename="<firmware>"):
 
 def test_the_scan_finds_each_kind_of_item():
     src = ("import math\nimport random\ndelattr(m, 'x')\ny = __file__\nz = s.partition(',')\nw = math.isclose(1, 2)\n"
-           "v = random.randint(1, 2)\nu = pow(2, 3, 5)\nt = math.sqrt(2) + pow(2, 3)\n")
-    assert [w for _, w in missing_on_the_board(src)] == ["delattr", "__file__", ".partition", "math.isclose",
-                                                          "random.randint", "pow(x, y, z)"]
+           "v = random.randint(1, 2)\nu = pow(2, 3, 5)\nt = math.sqrt(2) + pow(2, 3)\n"
+           "class K:\n    def __setattr__(self, n, v):\n        pass\n")
+    assert [w for _, w in missing_on_the_board(src)] == ["__file__", ".partition", "math.isclose", "random.randint",
+                                                          "pow(x, y, z)", "def __setattr__"]
 
 
 @pytest.mark.parametrize("path", BOARD_CODE, ids=lambda p: "%s/%s" % (p.parent.name, p.name))

@@ -157,7 +157,7 @@ def unload_settings():
     (about 1.9 KB at board scale, docs/memory.md) go back to the heap; a node built again imports them again."""
     import master
 
-    names = master.__dict__  # (the package's globals: the ESP8266 build has no delattr, MICROPY_PY_DELATTR_SETATTR 0)
+    names = master.__dict__  # the package's globals, which hold each submodule imported from it
     for name in ("config", "store"):
         sys.modules.pop("master." + name, None)
         names.pop(name, None)

@@ -25,8 +25,13 @@ FS_FILES = ("main.py", "boot.py")  # the board runs these from its filesystem (p
 HEADER = b"\xd2\xcd\x31"  # a ROMFS image's first bytes (extmod/vfs_rom.c)
 BOARD_ARCH = "xtensa"  # ports/esp8266/Makefile: MPY_CROSS_FLAGS += -march=xtensa
 UNIX_ARCH = "x64"  # the unix port here; bytecode-only .mpy files are byte-identical whatever -march says
-# BRIEF section 2, reference/esp8266.md section 12: the 64-bit unix port needs about 1.55x the board's heap
-UNIX_PER_BOARD = 1.55
+# The heap runs' interpreter: the venv's 64-bit unix port, or $DDR_MICROPYTHON, a 32-bit build configured like the
+# ESP8266 port (tests/esp8266like/, docs/memory.md "A 32-bit build configured like the board"), whose figures are
+# the board's own: no scale, and no boxed floats (REPR_C keeps them in the object).
+BOARD_LIKE = os.environ.get("DDR_MICROPYTHON") or None
+# BRIEF section 2, reference/esp8266.md section 12: the 64-bit unix port needs about 1.55x the board's heap (that
+# build measured 1.66-1.75x for the ROMFS runs: the rule errs high)
+UNIX_PER_BOARD = 1.0 if BOARD_LIKE else 1.55
 FREE_AFTER_BOOT = 30 * 1024  # bytes of GC heap free after boot on the ESP8266 (the low end of the 30-35 KB)
 BUDGET = 18 * 1024  # the firmware's share of it, at board scale (BRIEF section 8)
 MEASURE_HEAPSIZE = 512 * 1024  # large enough that a measuring run never collects for lack of room
@@ -48,6 +53,13 @@ def tool(name):
     if path is None:
         raise DdrError("%s is not installed: run `make` (it installs the pinned toolchain into .venv)" % name)
     return path
+
+
+def interpreter():
+    """The MicroPython the heap figures come from (BOARD_LIKE above)."""
+    if BOARD_LIKE is not None and not os.access(BOARD_LIKE, os.X_OK):
+        raise DdrError("DDR_MICROPYTHON=%s is not an executable MicroPython" % BOARD_LIKE)
+    return BOARD_LIKE or tool("micropython")
 
 
 def _run(cmd, what, env=None):
@@ -145,7 +157,7 @@ def frozen_manifest(board="slave", where=BUILD):
     return "\n".join(lines) + "\n"
 
 
-UNIX_BLOCK_BYTES = 32  # a GC block on the 64-bit unix port (4 words); a boxed float takes one
+UNIX_BLOCK_BYTES = 16 if BOARD_LIKE else 32  # a GC block (4 words); a boxed float takes one on the 64-bit port
 
 # The board's qstr pools, computed rather than scaled (docs/memory.md, "The qstr pools"): py/qstr.c's qstr_add()
 # makes a pool twice the size of the last one when that is full, and the last static pool (the frozen modules',
@@ -195,7 +207,7 @@ def firmware_names(board, image, modules):
         return 0
     key = (hashlib.sha256(Path(image).read_bytes()).hexdigest(), tuple(sorted(modules)))
     if key not in _NAMES:
-        out = _run([tool("micropython"), "-X", "heapsize=%d" % MEASURE_HEAPSIZE, str(UPY / "romfs_modules.py"),
+        out = _run([interpreter(), "-X", "heapsize=%d" % MEASURE_HEAPSIZE, str(UPY / "romfs_modules.py"),
                     str(image)] + list(modules), "the firmware's names from its image",
                    dict(os.environ, MICROPYPATH=str(UPY)))
         counts = [int(ln.split("n_qstr=")[1].split(",")[0]) for ln in out.splitlines() if ln.startswith("qstr pool:")]
@@ -241,7 +253,7 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
         else:
             raise DdrError("deploy must be romfs, mpy or py, not %r" % deploy)
         env = dict(os.environ, MICROPYPATH=":".join(path))
-        out = _run([tool("micropython"), "-X", "heapsize=%d" % heapsize, str(UPY / (script + ".py")), what] + args,
+        out = _run([interpreter(), "-X", "heapsize=%d" % heapsize, str(UPY / (script + ".py")), what] + args,
                    "the %s %s heap run from %s at heapsize %d" % (board, what, deploy, heapsize), env)
         # (a module may be listed twice, or only at the boot: the master drops its settings' modules after it)
         loaded = sorted({ln.split()[2] for ln in out.splitlines() if ln.startswith(script + " module ")})
@@ -313,7 +325,7 @@ def module_heap(deploy="romfs", board="slave"):
             path.insert(0, tmp)
             args = ["-"]
         env = dict(os.environ, MICROPYPATH=":".join(path))
-        out = _run([tool("micropython"), "-X", "heapsize=%d" % MEASURE_HEAPSIZE, str(UPY / "romfs_modules.py")]
+        out = _run([interpreter(), "-X", "heapsize=%d" % MEASURE_HEAPSIZE, str(UPY / "romfs_modules.py")]
                    + args + names, "the module heap run from " + deploy, env)
     rows, pool = [], None
     for s in out.splitlines():
