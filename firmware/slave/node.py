@@ -276,7 +276,7 @@ class SlaveNode:
         if self.mode != M.DISARMED:
             return M.BAD_STATE
         side, kp, ki, awc = v
-        if side > 2 or not all(0 <= g < (1 << 30) for g in (kp, ki, awc)):
+        if side > 2 or not all(0 <= g <= 0x3FFFFFFF for g in (kp, ki, awc)):
             return M.BAD_ARG
         ov = self.overrides  # the gains must be safe with the estimator and loop rate they will run with
         try:

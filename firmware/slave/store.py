@@ -57,7 +57,7 @@ class Store:
                 return None, False
             for side in "lr":
                 e4 = body["gains_e4"][side]
-                if len(e4) != 3 or not all(isinstance(v, int) and 0 <= v < (1 << 30) for v in e4):
+                if len(e4) != 3 or not all(isinstance(v, int) and 0 <= v <= 0x3FFFFFFF for v in e4):
                     return None, False
             if not isinstance(body["config"], dict):
                 return None, False
