@@ -79,10 +79,11 @@ class StatusPage:
         n = len(GLYPHS)
         # the glyphs one above the other (8 wide, 8 * n high: band i is glyph i's 8 columns): a blit of the strip
         # into fb, 8 pixels high, is clipped to fb's rows, so one blit of 64 pixels draws a character
-        strip = framebuf.FrameBuffer(bytearray(8 * n), 8, 8 * n, framebuf.MONO_VLSB)
-        for i in range(n):
-            strip.text(chr(GLYPHS[i]), 0, 8 * i, 1)  # (construction only: the str is the one allocation)
-        self._strip = strip
+        buf = bytearray(8 * n)
+        # drawn side by side with one text() call: a MONO_VLSB byte is a column of 8 pixels, so the glyphs 8 high and
+        # 8 * n wide are the same bytes as the strip (one str, no name per character interned)
+        framebuf.FrameBuffer(buf, 8 * n, 8, framebuf.MONO_VLSB).text(str(GLYPHS, "ascii"), 0, 0, 1)
+        self._strip = framebuf.FrameBuffer(buf, 8, 8 * n, framebuf.MONO_VLSB)
         glyph = bytearray(96)  # character code - 32 -> index in GLYPHS
         for c in range(96):
             glyph[c] = _UNKNOWN

@@ -141,19 +141,29 @@ def build(board="slave", out_dir=BUILD, march=BOARD_ARCH):
     return result
 
 
-def frozen_manifest(board="slave", where=BUILD):
-    """A MicroPython manifest (FROZEN_MANIFEST) that freezes what the ROMFS image holds into a firmware build, for
-    boards without a ROMFS partition (1 MB flash); main.py stays on the filesystem as with ROMFS. Paths are
-    relative to `where`, the manifest's folder (manifestfile.py resolves them from there)."""
-    base = os.path.relpath(FIRMWARE, where)
-    lines = ["# From firmware/%s/manifest.py by `make romfs`: the port's modules plus the %s's (docs/memory.md)"
-             % (board, board), 'include("$(PORT_DIR)/boards/manifest.py")']
+# What a frozen build takes from the port besides the firmware: the slave's is for 1 MB boards (FLASH_1M, which uses the
+# port's own manifest), the master's for the ESP8266_GENERIC build of 2 MB boards, whose manifest freezes the ssd1306
+# driver the OLED page uses (boards/ESP8266_GENERIC/manifest_2MiB.py, which includes the port's); the unix build
+# configured like the board (tests/esp8266like/) freezes asyncio, as the 2 MB manifest does.
+FROZEN_BASE = {"slave": "$(PORT_DIR)/boards/manifest.py", "master": "$(BOARD_DIR)/manifest_2MiB.py"}
+UNIX_FROZEN_BASE = "$(MPY_DIR)/extmod/asyncio"
+
+
+def frozen_manifest(board="slave", where=BUILD, base=None):
+    """A MicroPython manifest (FROZEN_MANIFEST) that freezes what the ROMFS image holds into a firmware build: for
+    boards without a ROMFS partition (the slave on 1 MB of flash), or where the heap needs it (the master with
+    Wi-Fi and the OLED: docs/memory.md, "Frozen"); main.py stays on the filesystem as with ROMFS. `base`: the
+    manifest included first (FROZEN_BASE[board] by default). Paths are relative to `where`, the manifest's folder
+    (manifestfile.py resolves them from there)."""
+    rel = os.path.relpath(FIRMWARE, where)
+    lines = ["# From firmware/%s/manifest.py by `make romfs%s`: the port's modules plus the %s's (docs/memory.md)"
+             % (board, "" if board == "slave" else "-" + board, board), 'include("%s")' % (base or FROZEN_BASE[board])]
     for src, dst in manifest(board):
         if dst in FS_FILES:
             continue
         if src != dst or not dst.endswith(".py"):
             raise DdrError("cannot freeze %s as %s: frozen modules keep their source path and must be .py" % (src, dst))
-        lines.append('module("%s", base_path="%s")' % (dst, base))
+        lines.append('module("%s", base_path="%s")' % (dst, rel))
     return "\n".join(lines) + "\n"
 
 
@@ -230,10 +240,31 @@ def _live_floats(out, script="heap_slave", when=""):
                and not ln.startswith(("mem", "stack", " No.")))
 
 
+def _frozen_check(board, path):
+    """For deploy="frozen": the interpreter (DDR_MICROPYTHON, built by tests/esp8266like/build.sh SRC OUT BOARD) has
+    the board's modules frozen in, and nothing on `path` (which leaves out the firmware's folder) could supply them
+    instead: a heap run from it measures the frozen firmware."""
+    if BOARD_LIKE is None:
+        raise DdrError("a frozen heap run needs DDR_MICROPYTHON: a build with the %s frozen in (tests/esp8266like/"
+                       "build.sh MICROPYTHON_SRC OUT_DIR %s)" % (board, board))
+    probe = "import %s.node\nprint('frozen: yes')\n" % board
+    with tempfile.TemporaryDirectory(prefix="ddr-frozen-") as tmp:
+        script = Path(tmp) / "probe.py"
+        script.write_text(probe)
+        p = subprocess.run([interpreter(), str(script)], capture_output=True, text=True, timeout=60,
+                           env=dict(os.environ, MICROPYPATH=":".join([".frozen"] + path)))
+        q = subprocess.run([interpreter(), str(script)], capture_output=True, text=True, timeout=60,
+                           env=dict(os.environ, MICROPYPATH=":".join(path)))
+    if "frozen: yes" not in p.stdout or q.returncode == 0:
+        raise DdrError("%s has not the %s's modules frozen in (or they are on the path too): build it with "
+                       "tests/esp8266like/build.sh MICROPYTHON_SRC OUT_DIR %s" % (BOARD_LIKE, board, board))
+
+
 def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSIZE, image=None):
     """Run tests/upy/heap_BOARD.py on the unix port: the whole slave (what="node") or its velocity loop ("loop"),
     or the whole master with a path goal (board="master", what="node"), the firmware from a ROMFS image
-    (deploy="romfs", `image` or one built here), from .mpy files ("mpy") or from the sources ("py"). Returns its
+    (deploy="romfs", `image` or one built here), from .mpy files ("mpy"), from the sources ("py"), or frozen into the
+    interpreter ("frozen": DDR_MICROPYTHON built with the board's modules in, _frozen_check). Returns its
     figures (bytes of the unix port's heap, the image's own bytes left out) plus `board_bytes`: the larger of the
     built and peak figures, less the boxed floats, over UNIX_PER_BOARD. The .mpy files are compiled for the unix
     port's arch: the same bytes as the board's while the firmware has no @native/@viper code."""
@@ -250,8 +281,11 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
             path.insert(0, tmp)
         elif deploy == "py":
             path.insert(0, str(FIRMWARE))
+        elif deploy == "frozen":
+            _frozen_check(board, path)
+            path.insert(0, ".frozen")
         else:
-            raise DdrError("deploy must be romfs, mpy or py, not %r" % deploy)
+            raise DdrError("deploy must be romfs, mpy, py or frozen, not %r" % deploy)
         env = dict(os.environ, MICROPYPATH=":".join(path))
         out = _run([interpreter(), "-X", "heapsize=%d" % heapsize, str(UPY / (script + ".py")), what] + args,
                    "the %s %s heap run from %s at heapsize %d" % (board, what, deploy, heapsize), env)
@@ -273,8 +307,11 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
     figures["board_bytes"] = int(round(used / UNIX_PER_BOARD))
     # the cross-check with the qstr pools computed for the board instead of scaled from the run's (whose first pools
     # hold the harness's own names, and whose doublings fall elsewhere)
-    # (the loader interns every name of a module's qstr table at import: running interns none of the firmware's)
+    # (from ROMFS the loader interns every name of a module's qstr table at import; frozen, the names are in flash
+    # and only those the firmware makes as it runs are interned: its modules' dotted names, a few more)
     base, end = _qstrs(out, script + " qstr base:"), _qstrs(out, script + " qstr end:")
+    if deploy == "frozen" and base and end:
+        names = end[0] - base[0]
     if base and end and names:
         figures["names"] = names
         figures["unix_pool_bytes"] = end[1] - base[1]
@@ -392,7 +429,8 @@ def main(argv=None):
              len(image.entries)))
     for path, dst in image.fs_files:
         print("%s: for the board's filesystem, as :%s" % (path.relative_to(ROOT), dst))
-    print("%s: FROZEN_MANIFEST for a 1 MB board's firmware build" % frozen.relative_to(ROOT))
+    print("%s: FROZEN_MANIFEST for a %s" % (frozen.relative_to(ROOT), "1 MB board's firmware build" if board == "slave"
+                                             else "firmware build with the master frozen in (make firmware-master)"))
     return 0
 
 
