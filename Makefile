@@ -6,7 +6,8 @@ STUBS := $(VENV)/stubs
 READY := $(VENV)/.ready
 OUT := out
 
-.PHONY: all setup test test-py test-upy sim bench lint clean romfs flash-slave flash-master deploy-slave deploy-master romfs-master
+.PHONY: all setup test test-py test-upy sim bench lint clean romfs flash-slave flash-master deploy-slave deploy-master romfs-master \
+	firmware-master firmware-slave
 
 all: setup
 
@@ -64,5 +65,13 @@ flash-slave flash-master: setup
 	$(BIN)/ddr flash --port $(PORT) --firmware $(FIRMWARE) $(if $(filter 1 yes true,$(DRY)),--dry-run)
 
 deploy-slave deploy-master: setup
-	@test -n "$(PORT)" || { echo "usage: make $@ PORT=/dev/ttyUSB0 [DRY=1]"; exit 2; }
-	$(BIN)/ddr deploy $(subst deploy-,,$@) --port $(PORT) $(if $(filter 1 yes true,$(DRY)),--dry-run)
+	@test -n "$(PORT)" || { echo "usage: make $@ PORT=/dev/ttyUSB0 [FROZEN=1] [DRY=1]"; exit 2; }
+	$(BIN)/ddr deploy $(subst deploy-,,$@) --port $(PORT) $(if $(filter 1 yes true,$(FROZEN)),--frozen) \
+		$(if $(filter 1 yes true,$(DRY)),--dry-run)
+
+# A MicroPython build with a board's firmware frozen in, in a v1.28.0 checkout with the port's Docker toolchain: the
+# master with Wi-Fi and the OLED needs it for its heap budget (docs/memory.md, "Frozen"). `make firmware-master
+# MICROPYTHON=~/micropython`, then `make flash-master FIRMWARE=<the image it names>` and `make deploy-master FROZEN=1`.
+firmware-master firmware-slave: setup
+	@test -n "$(MICROPYTHON)" || { echo "usage: make $@ MICROPYTHON=~/micropython [DRY=1]"; exit 2; }
+	$(BIN)/ddr firmware $(subst firmware-,,$@) --micropython $(MICROPYTHON) $(if $(filter 1 yes true,$(DRY)),--dry-run)

@@ -628,7 +628,14 @@ def cmd_flash(args):
 def cmd_deploy(args):
     from ddr import deploy
 
-    deploy.deploy(args.board, args.port, dry_run=args.dry_run, settings=args.settings)
+    deploy.deploy(args.board, args.port, dry_run=args.dry_run, settings=args.settings, frozen=args.frozen)
+    return 0
+
+
+def cmd_firmware(args):
+    from ddr import firmware
+
+    firmware.build(args.board, args.micropython, dry_run=args.dry_run)
     return 0
 
 
@@ -966,7 +973,24 @@ def build_parser():
     dp.add_argument("--dry-run", action="store_true", help="build the image and print the mpremote commands only")
     dp.add_argument("--settings", metavar="master.json", help="master: a settings file (master/config.py's keys) to "
                     "copy as :master.json, checked first as the board checks it")
+    dp.add_argument("--frozen", action="store_true", help="the board runs a MicroPython with its firmware frozen in "
+                    "(ddr firmware): copy main.py (and the settings) only, and check that the firmware imports")
     dp.set_defaults(func=cmd_deploy)
+
+    fw = sub.add_parser("firmware", help="a MicroPython build with a board's firmware frozen in (Docker toolchain)",
+                        description="Writes the board's frozen manifest (build/romfs/BOARD-frozen-manifest.py) and "
+                        "builds ESP8266_GENERIC with it in a MicroPython v1.28.0 checkout, the port's toolchain in "
+                        "Docker (larsks/esp-open-sdk, as ports/esp8266/README.md describes): the master's for boards "
+                        "with 2 MB of flash or more, the slave's FLASH_1M for 1 MB boards. Frozen, the master with "
+                        "Wi-Fi and the OLED needs about 17 KB of heap instead of 29 KB from ROMFS (docs/memory.md). "
+                        "Both the checkout and this repository must be under your home folder, which the container "
+                        "sees. Then ddr flash --firmware the image it names, and ddr deploy BOARD --frozen.",
+                        epilog="Example: git clone -b v1.28.0 https://github.com/micropython/micropython ~/micropython; "
+                        "ddr firmware master --micropython ~/micropython")
+    fw.add_argument("board", choices=("master", "slave"))
+    fw.add_argument("--micropython", required=True, metavar="DIR", help="a MicroPython v1.28.0 checkout")
+    fw.add_argument("--dry-run", action="store_true", help="check, write the manifest and print the commands only")
+    fw.set_defaults(func=cmd_firmware)
 
     pv = sub.add_parser("provision", help="the master's Wi-Fi network and a fresh link key onto it over USB",
                         description="Writes wifi.json (the network the master joins) and host.key (a fresh random "

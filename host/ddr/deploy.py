@@ -1,10 +1,13 @@
 # `ddr flash` and `ddr deploy`: MicroPython onto a board (esptool), then the firmware's ROMFS image and main.py onto
 # it (mpremote), with a dry run that prints every command line and runs none.
 #
-# The firmware must be MicroPython's ESP8266_GENERIC in its FLASH_2M_ROMFS variant (a 320 KB ROMFS partition on a
-# board with at least 2 MB of flash: docs/memory.md). An image is taken for it when it starts with the ESP8266's
-# image magic (0xE9) and carries the VfsRom class (the qstr "VfsRom": only ROMFS builds have it). Deploying needs
-# the board at its REPL: the GPIO16 jumper fitted at reset (docs/pins.md), since the firmware otherwise takes UART0.
+# The firmware is MicroPython's ESP8266_GENERIC in its FLASH_2M_ROMFS variant (a 320 KB ROMFS partition on a board
+# with at least 2 MB of flash: docs/memory.md), or a build with a board's modules frozen in (`ddr firmware`: the
+# master with Wi-Fi and the OLED needs it to stay inside its heap budget). An image is taken for the first when it
+# starts with the ESP8266's image magic (0xE9) and carries the VfsRom class (the qstr "VfsRom": only ROMFS builds
+# have it), for the second when it carries a board's frozen node module (its source name, "master/node.py"). A
+# frozen board gets main.py (and its settings) alone: `ddr deploy BOARD --frozen`. Deploying needs the board at
+# its REPL: the GPIO16 jumper fitted at reset (docs/pins.md), since the firmware otherwise takes UART0.
 import hashlib
 import re
 import subprocess
@@ -16,6 +19,8 @@ from ddr.romfs import tool
 FIRMWARE_URL = "https://micropython.org/download/ESP8266_GENERIC/"
 IMAGE_NAME = "ESP8266_GENERIC-FLASH_2M_ROMFS-*.bin"
 MIN_FLASH_MB = 2
+FROZEN_MARK = {board: (board + "/node.py").encode() for board in ("master", "slave")}
+FROZEN_MIN_FLASH_MB = {"master": 2, "slave": 1}  # ESP8266_GENERIC's 2 MiB build; the slave's FLASH_1M one
 BAUD = 460800
 _SIZE = re.compile(r"Detected flash size:\s*(\S+)")
 _ROMFS = re.compile(r"ROMFS0 partition has size (\d+) bytes")
@@ -46,8 +51,17 @@ _SAY = {"boot.py": "removing boot.py and old firmware folders", "image": "deploy
         "main.py": "copying main.py", "settings": "copying master.json", "reset": "resetting the board"}
 
 
+def frozen_board(data):
+    """The board whose firmware an image has frozen in (a build of `ddr firmware`), or None."""
+    for board, mark in FROZEN_MARK.items():
+        if mark in data:
+            return board
+    return None
+
+
 def check_firmware(path):
-    """Raise DdrError unless `path` looks like an ESP8266 FLASH_2M_ROMFS MicroPython image."""
+    """Raise DdrError unless `path` looks like an ESP8266 FLASH_2M_ROMFS MicroPython image, or one with a board's
+    firmware frozen in. Returns (its size, the frozen board or None)."""
     p = Path(path)
     hint = "download %s from %s" % (IMAGE_NAME, FIRMWARE_URL)
     try:
@@ -68,9 +82,11 @@ def check_firmware(path):
         raise DdrError("%s is not an ESP8266 firmware image: %s" % (path, hint))
     if b"MicroPython" not in data:
         raise DdrError("%s is not a MicroPython firmware: %s" % (path, hint))
-    if b"VfsRom" not in data:
-        raise DdrError("%s has no ROMFS support (not the FLASH_2M_ROMFS variant): %s" % (path, hint))
-    return len(data)
+    board = frozen_board(data)
+    if b"VfsRom" not in data and board is None:
+        raise DdrError("%s has no ROMFS support (not the FLASH_2M_ROMFS variant) and no robot firmware frozen in: %s, "
+                       "or build one with `ddr firmware`" % (path, hint))
+    return len(data), board
 
 
 def _esptool(port, *args):
@@ -126,26 +142,33 @@ def _main_py(image):
     return mains[0]
 
 
-def deploy_commands(port, image, settings=None):
+# On a board with its firmware frozen in: the node module imports, from the firmware (the filesystem's copies are
+# gone by then: _CLEAN)
+_FROZEN_CHECK = "import %s.node; print('frozen: %s')"
+
+
+def deploy_commands(port, image, settings=None, frozen=None):
     """The mpremote command lines `ddr deploy` runs for a built romfs.Image, in order, as (step, argv): the
     partition check, boot.py off (the first boot writes one, and it would run with Ctrl-C still on), the image,
-    main.py (and the master's settings file), the checks, the reset."""
+    main.py (and the master's settings file), the checks, the reset. frozen: the board's name, when its firmware
+    is frozen into the MicroPython build on it (`ddr firmware`): no partition and no image, a check that the
+    firmware imports instead."""
     main = _main_py(image)
-    steps = [
-        ("query", _mpremote(port, "romfs", "query")),
-        ("boot.py", _mpremote(port, "exec", _CLEAN)),
-        ("image", _mpremote(port, "romfs", "deploy", str(image.path))),
-        ("main.py", _mpremote(port, "fs", "cp", str(main), ":main.py")),
-    ]
+    steps = [("boot.py", _mpremote(port, "exec", _CLEAN))]
+    if frozen is None:
+        steps = [("query", _mpremote(port, "romfs", "query"))] + steps + [
+            ("image", _mpremote(port, "romfs", "deploy", str(image.path)))]
+    steps.append(("main.py", _mpremote(port, "fs", "cp", str(main), ":main.py")))
     if settings is not None:
         steps.append(("settings", _mpremote(port, "fs", "cp", str(settings), ":master.json")))
         steps.append(("check settings", _mpremote(port, "sha256sum", ":master.json")))
-    steps += [
-        ("check main.py", _mpremote(port, "sha256sum", ":main.py")),
-        ("check image", _mpremote(port, "exec", _ROM_HASH % image.size)),
-        ("check /rom", _mpremote(port, "exec", "import os; print(sorted(os.listdir('/rom')))")),
-        ("reset", _mpremote(port, "reset")),
-    ]
+    steps.append(("check main.py", _mpremote(port, "sha256sum", ":main.py")))
+    if frozen is None:
+        steps += [("check image", _mpremote(port, "exec", _ROM_HASH % image.size)),
+                  ("check /rom", _mpremote(port, "exec", "import os; print(sorted(os.listdir('/rom')))"))]
+    else:
+        steps.append(("check frozen", _mpremote(port, "exec", _FROZEN_CHECK % (frozen, frozen))))
+    steps.append(("reset", _mpremote(port, "reset")))
     return steps
 
 
@@ -164,10 +187,12 @@ def _run(cmd, what, timeout=600):
 
 
 def flash(port, firmware, dry_run=False, say=print, baud=BAUD, flash_mode=None):
-    size = check_firmware(firmware)
+    size, frozen = check_firmware(firmware)
     cmds = flash_commands(port, firmware, baud, flash_mode)
+    least = MIN_FLASH_MB if frozen is None else FROZEN_MIN_FLASH_MB[frozen]
+    kind = "with ROMFS support" if frozen is None else "with the %s's firmware frozen in" % frozen
     if dry_run:
-        say("# %s: %d bytes, an ESP8266 MicroPython image with ROMFS support" % (firmware, size))
+        say("# %s: %d bytes, an ESP8266 MicroPython image %s" % (firmware, size, kind))
         for c in cmds:
             say(" ".join(_quote(a) for a in c))
         return cmds
@@ -177,27 +202,29 @@ def flash(port, firmware, dry_run=False, say=print, baud=BAUD, flash_mode=None):
         raise DdrError("esptool did not report the flash size: is %s an ESP8266?" % port)
     flash_size = m.group(1)
     mb = re.match(r"(\d+)MB$", flash_size)
-    if not mb or int(mb.group(1)) < MIN_FLASH_MB:
-        raise DdrError("the board has %s of flash; FLASH_2M_ROMFS needs at least %d MB (docs/memory.md: 1 MB "
-                       "boards are not supported)" % (flash_size, MIN_FLASH_MB))
+    if not mb or int(mb.group(1)) < least:
+        raise DdrError("the board has %s of flash; %s needs at least %d MB (docs/memory.md: smaller boards are not "
+                       "supported)" % (flash_size, "FLASH_2M_ROMFS" if frozen is None else "this build", least))
     say("flash: %s; erasing" % flash_size)
     _run(cmds[1], "erasing the flash")
     say("writing %s (%d bytes)" % (firmware, size))
     _run(cmds[2], "writing the firmware")
-    say("done: the board boots MicroPython; next: ddr deploy slave|master --port %s" % port)
+    say("done: the board boots MicroPython; next: ddr deploy %s --port %s" % (
+        "slave|master" if frozen is None else frozen + " --frozen", port))
     return cmds
 
 
-def deploy(board, port, dry_run=False, say=print, settings=None):
+def deploy(board, port, dry_run=False, say=print, settings=None, frozen=False):
     from ddr import romfs
 
     if settings is not None:
         check_settings(board, settings)
     image = romfs.build(board)
-    steps = deploy_commands(port, image, settings)
+    steps = deploy_commands(port, image, settings, board if frozen else None)
     if dry_run:
-        say("# %s: %d bytes (built); the board must be at its REPL (GPIO16 jumper fitted at reset)" % (
-            image.path, image.size))
+        what = "%s: %d bytes (built)" % (image.path, image.size) if not frozen else \
+            "the %s's firmware frozen into the board's MicroPython (ddr firmware): main.py only" % board
+        say("# %s; the board must be at its REPL (GPIO16 jumper fitted at reset)" % what)
         for _, c in steps:
             say(" ".join(_quote(a) for a in c))
         return steps
@@ -224,6 +251,10 @@ def deploy(board, port, dry_run=False, say=print, settings=None):
             want = hashlib.sha256(image.path.read_bytes()).hexdigest()
             if want not in _run(cmd, "reading the image back"):
                 raise DdrError("the ROMFS image on the board does not match %s: deploy again" % image.path)
+        elif step == "check frozen":
+            if "frozen: " + board not in _run(cmd, "importing the frozen firmware"):
+                raise DdrError("the board's MicroPython has not the %s's firmware frozen in: flash the build `ddr "
+                               "firmware %s` made (ddr flash), or deploy without --frozen" % (board, board))
         elif step == "check /rom":
             listing = _run(cmd, "listing /rom")
             if "'%s'" % board not in listing:
@@ -232,8 +263,8 @@ def deploy(board, port, dry_run=False, say=print, settings=None):
         else:
             say(_SAY[step])
             _run(cmd, _SAY[step])
-    say("done: %s deployed (%d bytes of image, main.py checked); remove the GPIO16 jumper and reset to run it"
-        % (board, image.size))
+    say("done: %s deployed (%s, main.py checked); remove the GPIO16 jumper and reset to run it"
+        % (board, "frozen firmware" if frozen else "%d bytes of image" % image.size))
     return steps
 
 

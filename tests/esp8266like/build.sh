@@ -24,7 +24,7 @@ out=${2:-$here/../../build/esp8266like}
 board=${3:-}
 case "$board" in ""|master|slave) ;; *) echo "error: BOARD must be master or slave, not $board"; exit 2 ;; esac
 test -f "$src/py/mpconfig.h" || { echo "error: $src is not a MicroPython source tree (no py/mpconfig.h)"; exit 2; }
-grep -q '#define MICROPY_VERSION_MINOR (28)' "$src/py/mpconfig.h" ||
+grep -Eq '#define MICROPY_VERSION_MINOR \(?28\)?$' "$src/py/mpconfig.h" ||
     echo "warning: $src is not v1.28.x, the release the boards run"
 echo 'int main(void){return 0;}' | cc -m32 -x c -o /dev/null - 2>/dev/null ||
     { echo "error: no 32-bit C library (Debian: apt-get install gcc-multilib)"; exit 2; }

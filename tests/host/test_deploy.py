@@ -208,3 +208,48 @@ def test_flash_takes_a_lower_baud_and_a_flash_mode(tmp_path, capsys, fake_tools)
     with pytest.raises(SystemExit) as e:  # argparse refuses it: usage and one line
         main(["flash", "--port", "/dev/ttyUSB0", "--firmware", str(fw), "--baud", "12"])
     assert e.value.code == 2
+
+
+# A board running a MicroPython with its firmware frozen in (ddr firmware): the image check, the flash size it
+# needs, and the deploy that copies main.py alone.
+
+def test_a_frozen_master_build_is_taken_and_needs_2_mb(tmp_path, capsys, fake_tools):
+    calls, answer = fake_tools
+    fw = firmware(tmp_path, body=b"MicroPython ESP module with ESP8266 master/node.py")  # (no VfsRom: the 2 MiB build)
+    assert deploy.check_firmware(fw) == (600 * 1024, "master")
+    assert main(["flash", "--port", "/dev/ttyUSB0", "--firmware", str(fw), "--dry-run"]) == 0
+    assert "with the master's firmware frozen in" in capsys.readouterr().out
+    answer({"flash-id": "Detected flash size: 1MB"})
+    with pytest.raises(DdrError) as e:
+        deploy.flash("/dev/ttyUSB0", fw, say=lambda s: None)
+    assert "1MB of flash" in str(e.value) and "at least 2 MB" in str(e.value) and len(calls()) == 1
+
+
+def test_a_frozen_slave_build_fits_a_1_mb_board(tmp_path, fake_tools):
+    calls, answer = fake_tools
+    fw = firmware(tmp_path, body=b"MicroPython ESP module slave/node.py")
+    answer({"flash-id": "Detected flash size: 1MB"})
+    said = []
+    deploy.flash("/dev/ttyUSB0", fw, say=said.append)
+    assert [c[-1] for c in calls()] == ["flash-id", "erase-flash", str(fw)]
+    assert "ddr deploy slave --frozen" in said[-1]
+
+
+def test_a_frozen_deploy_copies_main_py_and_checks_the_firmware_imports(capsys, fake_tools):
+    from ddr.romfs import BUILD
+
+    calls, answer = fake_tools
+    assert main(["deploy", "master", "--port", "/dev/ttyUSB1", "--frozen", "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert " romfs " not in out and ":main.py" in out and "import master.node" in out and calls() == []
+    digest = hashlib.sha256((BUILD / "master-fs" / "main.py").read_bytes()).hexdigest()
+    answer({"sha256sum": digest, "import master.node": "frozen: master"})
+    deploy.deploy("master", "/dev/ttyUSB1", say=lambda s: None, frozen=True)
+    steps = [c[3:5] for c in calls()]
+    assert steps == [["exec", steps[0][1]], ["fs", "cp"], ["sha256sum", ":main.py"], ["exec", steps[3][1]],
+                     ["reset"]]
+    assert "master" in steps[0][1] and "boot.py" in steps[0][1]  # the filesystem's copies would shadow the frozen
+    answer({"sha256sum": digest, "import master.node": "ImportError: no module named 'master'"})
+    with pytest.raises(DdrError) as e:
+        deploy.deploy("master", "/dev/ttyUSB1", say=lambda s: None, frozen=True)
+    assert "has not the master's firmware frozen in" in str(e.value) and "\n" not in str(e.value)
