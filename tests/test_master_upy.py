@@ -130,10 +130,11 @@ def wired():
     return _figures("node-wired", "whole master, no Wi-Fi, no display")
 
 
-# The master with Wi-Fi and the OLED, measured (docs/memory.md, "Master"): about 30.7 KB at board scale by the 1.55
-# rule (28.3 KB with the qstr pools computed for the board), against the 18 KB goal and the ~30-35 KB the board has
-# free after boot. Held here so it does not grow while it is cut down; the goal stays a strict expected failure
-# until it is met.
+# The master with Wi-Fi and the OLED from ROMFS, measured (docs/memory.md, "Master"): about 30.7 KB at board scale by
+# the 1.55 rule (29.0 KB on a 32-bit build configured like the board), against the 18 KB goal and the ~30-35 KB the
+# board has free after boot. Frozen into its MicroPython build it needs 17.2 KB there, inside the goal: so a master
+# with Wi-Fi ships frozen (`ddr firmware master`), which CI cannot measure (the 32-bit build needs MicroPython's
+# source). The ROMFS figure is held here so it does not grow; its 18 KB goal stays a strict expected failure.
 WIFI_OLED_BOUND = 31 * 1024
 # The board's qstr pools hold 20 + 40 + 80 + 160 + 320 = 620 names; the 621st takes a pool of 640 entries (4.5 KB,
 # romfs.board_qstr_pools). The count here is the unix port's, which overstates the board's by the names the
@@ -156,8 +157,8 @@ def test_the_masters_names_fit_the_qstr_pools_the_board_makes_before_its_640_ent
     assert figures["board_pool_bytes"] == romfs.board_qstr_pools(POOL_ROOM) == 4496
 
 
-@pytest.mark.xfail(strict=True, reason="the master with Wi-Fi and the OLED needs about 30.7 KB at board scale, over "
-                                       "the 18 KB goal (docs/memory.md): to be cut down")
+@pytest.mark.xfail(strict=True, reason="from ROMFS the master with Wi-Fi and the OLED needs about 30.7 KB at board "
+                                       "scale, over the 18 KB goal; it ships frozen (17.2 KB: docs/memory.md)")
 def test_the_whole_master_with_wifi_and_the_oled_uses_at_most_18_kb_at_board_scale(figures):
     assert figures["board_bytes"] <= romfs.BUDGET
 

@@ -300,7 +300,9 @@ def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSI
     for when in ("modules", "boot", "node", "path", "replan", "built"):  # heap_master.py's earlier maps
         if "%s layout %s:" % (script, when) in out:
             figures["float_bytes_" + when] = _live_floats(out, script, " " + when) * UNIX_BLOCK_BYTES
-    used = max(figures["used_built"], figures["used_peak"]) - figures["float_bytes"]
+    # the largest stage, each less the floats alive at it (those after the run where a stage has no map of its own)
+    used = max(figures["used_built"] - figures.get("float_bytes_built", figures["float_bytes"]),
+               figures["used_peak"] - figures["float_bytes"])
     for when in ("boot", "replan"):  # the master's boot, its settings' modules still loaded (board.unload_settings),
         if figures.get("used_" + when):  # and a new goal planned while one runs (Wi-Fi: the host's)
             used = max(used, figures["used_" + when] - figures["float_bytes_" + when])
