@@ -168,7 +168,9 @@ def lemniscate(a, x0=0.0, y0=0.0, th0=0.0):
     c = math.cos(rot)
     sn = math.sin(rot)
     for k in range(n + 1):
-        t = 2.0 * math.pi * k / n
+        # the last vertex at t = 0, not at 2 pi: exactly the first (the board's rounding of 2 pi k / n and sin near
+        # 2 pi left the lap open by 3.6e-6 a, 0.07 mm at a = 20 m)
+        t = 2.0 * math.pi * (k % n) / n
         x = a * math.sin(t)
         y = x * math.cos(t)
         p.x[k] = x0 + c * x - sn * y

@@ -1,11 +1,14 @@
 # Differential-drive kinematics: forward and inverse undo each other (equal and unequal wheel radii), the wheel bound
 # scales (v, w) by one factor so the curvature is kept and no wheel passes w_max, and the top speed.
 from master.kinematics import Geometry
+from precision import EPS
 
 GEOMETRIES = ((0.035, 0.035, 0.20), (0.035, 0.0357, 0.20), (0.031, 0.029, 0.145), (0.1, 0.05, 1.0))
 BODY = ((0.0, 0.0), (0.5, 0.0), (-0.5, 0.0), (0.0, 3.0), (0.0, -3.0), (0.3, 2.0), (-0.7, 1.5), (1.2, -9.0),
         (4.0, 30.0), (-2.0, -45.0))
-REL = 1e-12
+# forward/inverse are a handful of roundings, more where b - a cancels (|v| >> |w| L): the worst case here is 13 ulps
+# in double, 24 on the board's 30-bit floats
+REL = 1e-12 + 64.0 * EPS
 
 
 def close(a, b, tol=REL):

@@ -5,8 +5,11 @@ import math
 
 from master.kinematics import Geometry
 from master.odometry import Odometry, wrap
+from precision import EPS
 
-TOL = 1e-9  # m, rad: where the closed form and the odometry integrate the same exact arcs (double precision)
+# m, rad: where the closed form and the odometry integrate the same exact arcs, 1e-9 in double; the board's 30-bit
+# floats round each frame's step and the closed form (these runs' worst is 6.3 ulps, 3 um): 16 ulps, 7.6 um
+TOL = 1e-9 + 16.0 * EPS
 
 
 def feed(o, d_l, d_r, frames, c_l=0, c_r=0):
@@ -105,31 +108,30 @@ def test_backwards_with_negative_counts():
 
 def test_a_long_run_of_quantised_counts_stays_within_a_count_of_the_closed_form():
     # 10^5 frames at 50 Hz (33 minutes, 100 laps of a 0.91 m circle, 570 m): the counts are the floor of each
-    # wheel's continuous angle, so each frame's arc differs from the true one by up to a count per wheel. The
-    # heading comes from the totals, so it is off by less than one count's worth (k / L) however long the run;
-    # x and y add one exact-arc step a frame and stay within 2 counts of wheel travel (1.1 mm). (Double precision
-    # here; the ESP8266's 30-bit floats add their own rounding to x and y.)
+    # wheel's continuous angle (317/35 and 395/35 counts a frame, 7.3 and 9.1 rad/s: a lap in exactly 1000 frames),
+    # so each frame's arc differs from the true one by up to a count per wheel. The heading comes from the totals,
+    # so it is off by less than one count's worth (k / L) however long the run; x and y add one exact-arc step a
+    # frame and stay within 2 counts of wheel travel (1.1 mm). The counts and the closed form's angle are exact in
+    # ints (the floats' n * 0.02 s and w * t at 630 rad were a count and 4e-4 rad off on the board); only theta's
+    # own rounding at 630 rad remains, 2 ulps of it (6e-4 rad on the board's 30-bit floats, 3e-13 in double).
     g = Geometry(0.035, 0.035, 0.2)
     cpr = 390
+    lap = 1000  # frames: (395 - 317) / 35 counts a frame of difference is a turn in 1000 frames (cpr L / r counts)
     o = started(g, cpr)
-    w_l, w_r = 7.3, 9.1  # rad/s
-    per_rad = cpr / (2.0 * math.pi)
-    v = 0.035 * 0.5 * (w_l + w_r)
-    w = 0.035 * (w_r - w_l) / 0.2
+    r = 0.035 * (317 + 395) * lap / (2.0 * cpr * 35)  # m: the circle's radius, the mean travel over the turn
     count_m = 2.0 * math.pi * 0.035 / cpr
     worst_pos = 0.0
     worst_head = 0.0
     for n in range(1, 100001):
-        t = n * 0.02
-        o.update(int(math.floor(w_l * t * per_rad)), int(math.floor(w_r * t * per_rad)))
+        o.update(n * 317 // 35, n * 395 // 35)
         if n % 101 == 0 or n == 100000:
-            th = w * t
-            dx = o.x - v / w * math.sin(th)
-            dy = o.y - v / w * (1.0 - math.cos(th))
+            th = 2.0 * math.pi * (n % lap) / lap  # reduced in ints: sin and cos of a small angle
+            dx = o.x - r * math.sin(th)
+            dy = o.y - r * (1.0 - math.cos(th))
             worst_pos = max(worst_pos, math.sqrt(dx * dx + dy * dy))
-            worst_head = max(worst_head, abs(o.theta - th))
+            worst_head = max(worst_head, abs(o.theta - 2.0 * math.pi * n / lap))
     assert o.updates == 100000 and o.jumps == 0
-    assert worst_head < count_m / 0.2, worst_head
+    assert worst_head < count_m / 0.2 + 2.0 * EPS * o.theta, worst_head
     assert worst_pos < 2.0 * count_m, worst_pos
 
 
@@ -181,10 +183,19 @@ def test_counts_per_rev_follows_the_decode_mode():
 
 def test_wrap():
     pi = math.pi
-    for a, want in ((0.0, 0.0), (pi, pi), (-pi, pi), (3.0 * pi, pi), (-3.0 * pi, pi), (0.5, 0.5), (-0.5, -0.5),
+    assert wrap(pi) == pi and wrap(-pi) == pi  # the float pi is the top of the range, its negative is not in it
+    for a, want in ((0.0, 0.0), (3.0 * pi, pi), (-3.0 * pi, pi), (0.5, 0.5), (-0.5, -0.5),
                     (2.0 * pi + 0.25, 0.25), (-2.0 * pi - 0.25, -0.25), (101.0 * pi + 0.1, -pi + 0.1)):
-        assert abs(wrap(a) - want) < 1e-9, (a, wrap(a), want)
+        # a itself is rounded: 3.0 * pi is 1.4e-6 above three of the board's pi, whose wrap is -pi + 1.4e-6, the
+        # other end of the range from pi, so the check is on the circle, within the input's two roundings
+        d = wrap(a) - want
+        if d > pi:
+            d -= 2.0 * pi
+        elif d < -pi:
+            d += 2.0 * pi
+        assert abs(d) < 1e-9 + 2.0 * EPS * (1.0 + abs(a)), (a, wrap(a), want)
     for k in range(-200, 201):
         a = wrap(0.1 * k)
         assert -pi < a <= pi
-        assert abs(math.sin(a) - math.sin(0.1 * k)) < 1e-9 and abs(math.cos(a) - math.cos(0.1 * k)) < 1e-9
+        tol = 1e-9 + 2.0 * EPS * (1.0 + 0.1 * abs(k))  # fmod by the float 2 pi: 3e-7 rad a turn on the board
+        assert abs(math.sin(a) - math.sin(0.1 * k)) < tol and abs(math.cos(a) - math.cos(0.1 * k)) < tol
