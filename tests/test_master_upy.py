@@ -17,7 +17,7 @@ from test_micropython import FIRMWARE, ROOT, run, tool
 MAIN = str(ROOT / "firmware/master/main.py")
 BOARD_RUN = str(ROOT / "tests/upy/master_board_run.py")
 # The whole master from ROMFS at board scale, floats left out (docs/memory.md, "Master"), following a path of
-# MAX_POINTS vertices: about 17.7 KiB without Wi-Fi or a display, about 32 KiB with the host link and the OLED.
+# MAX_POINTS vertices: about 17.5 KiB without Wi-Fi or a display, about 30.7 KiB with the host link and the OLED.
 
 
 def board_run(tmp_path, what, settings=None):

@@ -29,7 +29,9 @@ def boot_main():
     """main.py as the board runs it: a script, in fresh globals."""
     with open(MAIN_PY) as f:
         src = f.read()
-    exec(compile(src, "main.py", "exec"), {"__name__": "__main__"})
+    # (exec of the source, not of compile()'s code: the ESP8266 build has no compile(), and these runs go on the 32-bit
+    # build configured like it too)
+    exec(src, {"__name__": "__main__"})
 
 
 class Master:
