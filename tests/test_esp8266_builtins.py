@@ -21,11 +21,16 @@ HOOKS = {"__setattr__", "__delattr__"}
 # MICROPY_PY_BUILTINS_STR_CENTER, _STR_PARTITION, _STR_SPLITLINES, _SLICE_INDICES (on any object: a false alarm
 # costs a rename, a miss costs a board)
 METHODS = {"center", "partition", "rpartition", "splitlines", "indices"}
-# MICROPY_PY_MATH_CONSTANTS, _MATH_SPECIAL_FUNCTIONS, _MATH_FACTORIAL, _MATH_ISCLOSE; _BINASCII_CRC32;
-# _RANDOM_EXTRA_FUNCS (random keeps getrandbits and seed only)
-MODULE_ATTRS = {"math": {"inf", "nan", "tau", "erf", "erfc", "gamma", "lgamma", "factorial", "isclose"},
+# MICROPY_PY_MATH_CONSTANTS, _MATH_SPECIAL_FUNCTIONS (erf .. lgamma, log2, log10, expm1, the hyperbolic functions:
+# py/modmath.c), _MATH_FACTORIAL, _MATH_ISCLOSE; _BINASCII_CRC32; _RANDOM_EXTRA_FUNCS (random keeps getrandbits and
+# seed only); MICROPY_PY_SYS_EXC_INFO, _SYS_ATEXIT
+MODULE_ATTRS = {"math": {"inf", "nan", "tau", "erf", "erfc", "gamma", "lgamma", "factorial", "isclose", "log2",
+                         "log10", "expm1", "sinh", "cosh", "tanh", "asinh", "acosh", "atanh"},
                 "binascii": {"crc32"},
-                "random": {"randrange", "randint", "choice", "random", "uniform"}}
+                "random": {"randrange", "randint", "choice", "random", "uniform"},
+                # off by default in py/mpconfig.h, so off on the board, but on in the unix port's variants (the 32-bit
+                # build's too: it cannot catch these)
+                "sys": {"exc_info", "atexit"}}
 
 
 def missing_on_the_board(source, filename="<firmware>"):
@@ -36,6 +41,11 @@ def missing_on_the_board(source, filename="<firmware>"):
             found.append((node.lineno, node.id))
         elif isinstance(node, ast.FunctionDef) and node.name in HOOKS:
             found.append((node.lineno, "def " + node.name))
+        elif isinstance(node, ast.ImportFrom) and node.module in MODULE_ATTRS:
+            found += [(node.lineno, "%s.%s" % (node.module, a.name)) for a in node.names
+                      if a.name in MODULE_ATTRS[node.module]]
+        elif isinstance(node, ast.Constant) and isinstance(node.value, complex):  # MICROPY_PY_BUILTINS_COMPLEX
+            found.append((node.lineno, "complex literal"))
         elif isinstance(node, ast.Attribute):
             if node.attr in METHODS:
                 found.append((node.lineno, "." + node.attr))
@@ -50,9 +60,11 @@ def missing_on_the_board(source, filename="<firmware>"):
 def test_the_scan_finds_each_kind_of_item():
     src = ("import math\nimport random\ndelattr(m, 'x')\ny = __file__\nz = s.partition(',')\nw = math.isclose(1, 2)\n"
            "v = random.randint(1, 2)\nu = pow(2, 3, 5)\nt = math.sqrt(2) + pow(2, 3)\n"
-           "class K:\n    def __setattr__(self, n, v):\n        pass\n")
+           "class K:\n    def __setattr__(self, n, v):\n        pass\nfrom math import log10, sqrt\nz = 2j\n"
+           "import sys\ne = sys.exc_info()\n")
     assert [w for _, w in missing_on_the_board(src)] == ["__file__", ".partition", "math.isclose", "random.randint",
-                                                          "pow(x, y, z)", "def __setattr__"]
+                                                          "pow(x, y, z)", "def __setattr__", "math.log10",
+                                                          "complex literal", "sys.exc_info"]
 
 
 @pytest.mark.parametrize("path", BOARD_CODE, ids=lambda p: "%s/%s" % (p.parent.name, p.name))

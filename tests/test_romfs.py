@@ -6,6 +6,7 @@ import subprocess
 import pytest
 
 from ddr import romfs
+from ddr.errors import DdrError
 from test_micropython import ROOT, tool
 
 XTENSA = 9  # py/persistentcode.h: MP_NATIVE_ARCH_XTENSA, in the top six bits of an .mpy's third byte
@@ -88,3 +89,14 @@ def test_the_whole_slave_from_the_image_uses_at_most_18_kb_at_board_scale():
     assert used <= romfs.BUDGET * romfs.UNIX_PER_BOARD
     assert fig["board_bytes"] <= romfs.BUDGET
     assert fig["names"] <= 620  # the board's pools' room before a 640-entry one (tests/test_master_upy.py, POOL_ROOM)
+
+
+@pytest.mark.parametrize("what", ["directory", "64-bit port"])
+def test_ddr_micropython_must_be_the_build_configured_like_the_board(tmp_path, monkeypatch, what):
+    # its figures are taken unscaled: any other interpreter's would be 1.55x the board's, or nothing
+    path = str(tmp_path) if what == "directory" else tool("micropython")
+    monkeypatch.setattr(romfs, "BOARD_LIKE", path)
+    monkeypatch.setattr(romfs, "_CHECKED", [])
+    with pytest.raises(DdrError) as e:
+        romfs.interpreter()
+    assert "not the 32-bit build configured like the board" in str(e.value) and "\n" not in str(e.value)

@@ -154,7 +154,8 @@ def _collect():
 def unload_settings():
     """The settings' modules serve the boot only: the node keeps the dict config.merged made, and nothing reads
     them after. Dropped from sys.modules and from their package once the node is built, their functions and tables
-    (about 1.9 KB at board scale, docs/memory.md) go back to the heap; a node built again imports them again."""
+    (0.9 KB by the 1.55 rule, 0.7 KB on the 32-bit build, docs/memory.md) go back to the heap; a node built again
+    imports them again."""
     import master
 
     names = master.__dict__  # the package's globals, which hold each submodule imported from it

@@ -52,11 +52,12 @@ _SAY = {"boot.py": "removing boot.py and old firmware folders", "image": "deploy
 
 
 def frozen_board(data):
-    """The board whose firmware an image has frozen in (a build of `ddr firmware`), or None."""
-    for board, mark in FROZEN_MARK.items():
-        if mark in data:
-            return board
-    return None
+    """The board whose firmware an image has frozen in (a build of `ddr firmware`), or None; raises DdrError for an
+    image that claims both."""
+    found = [board for board, mark in FROZEN_MARK.items() if mark in data]
+    if len(found) > 1:
+        raise DdrError("the image has both boards' firmware frozen in: build one board's (ddr firmware master|slave)")
+    return found[0] if found else None
 
 
 def check_firmware(path):
@@ -142,9 +143,17 @@ def _main_py(image):
     return mains[0]
 
 
-# On a board with its firmware frozen in: the node module imports, from the firmware (the filesystem's copies are
-# gone by then: _CLEAN)
-_FROZEN_CHECK = "import %s.node; print('frozen: %s')"
+# On a board with its firmware frozen in, before anything is changed: the node module and the build's digest
+# (romfs.frozen_manifest's BOARD._build) import from the frozen code alone (sys.path cut to it: a ROMFS image or the
+# filesystem's folders would otherwise answer too); never raises (mpremote would only say it failed)
+_FROZEN_CHECK = ("import sys\n"
+                 "sys.path[:] = ['.frozen']\n"
+                 "try:\n"
+                 " import %s.node\n"
+                 " from %s import _build\n"
+                 " print('frozen: ' + _build.DIGEST)\n"
+                 "except ImportError:\n"
+                 " print('frozen: none')\n")
 
 
 def deploy_commands(port, image, settings=None, frozen=None):
@@ -154,10 +163,12 @@ def deploy_commands(port, image, settings=None, frozen=None):
     is frozen into the MicroPython build on it (`ddr firmware`): no partition and no image, a check that the
     firmware imports instead."""
     main = _main_py(image)
-    steps = [("boot.py", _mpremote(port, "exec", _CLEAN))]
     if frozen is None:
-        steps = [("query", _mpremote(port, "romfs", "query"))] + steps + [
-            ("image", _mpremote(port, "romfs", "deploy", str(image.path)))]
+        steps = [("query", _mpremote(port, "romfs", "query")), ("boot.py", _mpremote(port, "exec", _CLEAN)),
+                 ("image", _mpremote(port, "romfs", "deploy", str(image.path)))]
+    else:
+        steps = [("check frozen", _mpremote(port, "exec", _FROZEN_CHECK % (frozen, frozen))),
+                 ("boot.py", _mpremote(port, "exec", _CLEAN))]
     steps.append(("main.py", _mpremote(port, "fs", "cp", str(main), ":main.py")))
     if settings is not None:
         steps.append(("settings", _mpremote(port, "fs", "cp", str(settings), ":master.json")))
@@ -166,8 +177,6 @@ def deploy_commands(port, image, settings=None, frozen=None):
     if frozen is None:
         steps += [("check image", _mpremote(port, "exec", _ROM_HASH % image.size)),
                   ("check /rom", _mpremote(port, "exec", "import os; print(sorted(os.listdir('/rom')))"))]
-    else:
-        steps.append(("check frozen", _mpremote(port, "exec", _FROZEN_CHECK % (frozen, frozen))))
     steps.append(("reset", _mpremote(port, "reset")))
     return steps
 
@@ -252,9 +261,14 @@ def deploy(board, port, dry_run=False, say=print, settings=None, frozen=False):
             if want not in _run(cmd, "reading the image back"):
                 raise DdrError("the ROMFS image on the board does not match %s: deploy again" % image.path)
         elif step == "check frozen":
-            if "frozen: " + board not in _run(cmd, "importing the frozen firmware"):
+            out = _run(cmd, "asking the board for its frozen firmware (fit the GPIO16 jumper and reset, docs/pins.md)",
+                       timeout=30)
+            if "frozen: none" in out or "frozen: " not in out:
                 raise DdrError("the board's MicroPython has not the %s's firmware frozen in: flash the build `ddr "
-                               "firmware %s` made (ddr flash), or deploy without --frozen" % (board, board))
+                               "firmware %s` makes (ddr flash), or deploy without --frozen" % (board, board))
+            if "frozen: " + romfs.source_digest(board) not in out:
+                raise DdrError("the board's frozen %s was built from other sources than firmware/ now holds: build "
+                               "it again (ddr firmware %s) and flash it" % (board, board))
         elif step == "check /rom":
             listing = _run(cmd, "listing /rom")
             if "'%s'" % board not in listing:

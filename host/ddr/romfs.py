@@ -55,11 +55,28 @@ def tool(name):
     return path
 
 
+_CHECKED = []  # BOARD_LIKE once probed
+
+
 def interpreter():
-    """The MicroPython the heap figures come from (BOARD_LIKE above)."""
-    if BOARD_LIKE is not None and not os.access(BOARD_LIKE, os.X_OK):
-        raise DdrError("DDR_MICROPYTHON=%s is not an executable MicroPython" % BOARD_LIKE)
-    return BOARD_LIKE or tool("micropython")
+    """The MicroPython the heap figures come from (BOARD_LIKE above), checked once to be the 32-bit build configured
+    like the board (its figures are taken unscaled: any other interpreter's would be wrong by 1.55x)."""
+    if BOARD_LIKE is None:
+        return tool("micropython")
+    if not _CHECKED:
+        what = "DDR_MICROPYTHON=%s is not the 32-bit build configured like the board (tests/esp8266like/build.sh)" \
+            % BOARD_LIKE
+        if not (os.path.isfile(BOARD_LIKE) and os.access(BOARD_LIKE, os.X_OK)):
+            raise DdrError(what + ": not an executable file")
+        try:
+            p = subprocess.run([BOARD_LIKE, "-c", "import sys; print(sys.maxsize, sys.implementation._build)"],
+                               capture_output=True, text=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise DdrError("%s: %s" % (what, exc)) from None
+        if p.stdout.split() != [str(2 ** 31 - 1), "esp8266like"]:
+            raise DdrError(what + ": it says %r" % (p.stdout.strip() or p.stderr.strip())[:80])
+        _CHECKED.append(BOARD_LIKE)
+    return BOARD_LIKE
 
 
 def _run(cmd, what, env=None):
@@ -149,13 +166,28 @@ FROZEN_BASE = {"slave": "$(PORT_DIR)/boards/manifest.py", "master": "$(BOARD_DIR
 UNIX_FROZEN_BASE = "$(MPY_DIR)/extmod/asyncio"
 
 
+def source_digest(board):
+    """SHA-256 of the firmware a frozen build of `board` holds (every manifest file but main.py, path and bytes): what
+    its BOARD._build module says, so that a build from other sources is told apart (_frozen_check, ddr deploy)."""
+    h = hashlib.sha256()
+    for src, dst in manifest(board):
+        if dst not in FS_FILES:
+            h.update(dst.encode() + b"\0" + (FIRMWARE / src).read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 def frozen_manifest(board="slave", where=BUILD, base=None):
     """A MicroPython manifest (FROZEN_MANIFEST) that freezes what the ROMFS image holds into a firmware build: for
     boards without a ROMFS partition (the slave on 1 MB of flash), or where the heap needs it (the master with
     Wi-Fi and the OLED: docs/memory.md, "Frozen"); main.py stays on the filesystem as with ROMFS. `base`: the
     manifest included first (FROZEN_BASE[board] by default). Paths are relative to `where`, the manifest's folder
-    (manifestfile.py resolves them from there)."""
+    (manifestfile.py resolves them from there). Also freezes `where`/frozen-BOARD/BOARD/_build.py, which it writes:
+    DIGEST, the sources' source_digest (nothing imports it running: it costs the board no heap)."""
     rel = os.path.relpath(FIRMWARE, where)
+    stamp = Path(where) / ("frozen-" + board)
+    (stamp / board).mkdir(parents=True, exist_ok=True)
+    (stamp / board / "_build.py").write_text("# Written by ddr.romfs.frozen_manifest: the frozen firmware's sources.\n"
+                                             "DIGEST = %r\n" % source_digest(board))
     lines = ["# From firmware/%s/manifest.py by `make romfs%s`: the port's modules plus the %s's (docs/memory.md)"
              % (board, "" if board == "slave" else "-" + board, board), 'include("%s")' % (base or FROZEN_BASE[board])]
     for src, dst in manifest(board):
@@ -164,6 +196,7 @@ def frozen_manifest(board="slave", where=BUILD, base=None):
         if src != dst or not dst.endswith(".py"):
             raise DdrError("cannot freeze %s as %s: frozen modules keep their source path and must be .py" % (src, dst))
         lines.append('module("%s", base_path="%s")' % (dst, rel))
+    lines.append('module("%s/_build.py", base_path="%s")' % (board, stamp.name))
     return "\n".join(lines) + "\n"
 
 
@@ -247,7 +280,7 @@ def _frozen_check(board, path):
     if BOARD_LIKE is None:
         raise DdrError("a frozen heap run needs DDR_MICROPYTHON: a build with the %s frozen in (tests/esp8266like/"
                        "build.sh MICROPYTHON_SRC OUT_DIR %s)" % (board, board))
-    probe = "import %s.node\nprint('frozen: yes')\n" % board
+    probe = "from %s import _build\nimport %s.node\nprint('frozen: ' + _build.DIGEST)\n" % (board, board)
     with tempfile.TemporaryDirectory(prefix="ddr-frozen-") as tmp:
         script = Path(tmp) / "probe.py"
         script.write_text(probe)
@@ -255,9 +288,12 @@ def _frozen_check(board, path):
                            env=dict(os.environ, MICROPYPATH=":".join([".frozen"] + path)))
         q = subprocess.run([interpreter(), str(script)], capture_output=True, text=True, timeout=60,
                            env=dict(os.environ, MICROPYPATH=":".join(path)))
-    if "frozen: yes" not in p.stdout or q.returncode == 0:
+    if "frozen: " not in p.stdout or q.returncode == 0:
         raise DdrError("%s has not the %s's modules frozen in (or they are on the path too): build it with "
                        "tests/esp8266like/build.sh MICROPYTHON_SRC OUT_DIR %s" % (BOARD_LIKE, board, board))
+    if "frozen: " + source_digest(board) not in p.stdout:
+        raise DdrError("%s has the %s frozen in from other sources than firmware/ now holds: build it again "
+                       "(tests/esp8266like/build.sh MICROPYTHON_SRC OUT_DIR %s)" % (BOARD_LIKE, board, board))
 
 
 def heap_use(deploy="romfs", board="slave", what="node", heapsize=MEASURE_HEAPSIZE, image=None):

@@ -235,21 +235,37 @@ def test_a_frozen_slave_build_fits_a_1_mb_board(tmp_path, fake_tools):
     assert "ddr deploy slave --frozen" in said[-1]
 
 
-def test_a_frozen_deploy_copies_main_py_and_checks_the_firmware_imports(capsys, fake_tools):
-    from ddr.romfs import BUILD
+def test_a_frozen_deploy_checks_the_firmware_first_then_copies_main_py(capsys, fake_tools):
+    from ddr.romfs import BUILD, source_digest
 
     calls, answer = fake_tools
     assert main(["deploy", "master", "--port", "/dev/ttyUSB1", "--frozen", "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert " romfs " not in out and ":main.py" in out and "import master.node" in out and calls() == []
     digest = hashlib.sha256((BUILD / "master-fs" / "main.py").read_bytes()).hexdigest()
-    answer({"sha256sum": digest, "import master.node": "frozen: master"})
+    answer({"sha256sum": digest, "_build": "frozen: " + source_digest("master")})
     deploy.deploy("master", "/dev/ttyUSB1", say=lambda s: None, frozen=True)
     steps = [c[3:5] for c in calls()]
-    assert steps == [["exec", steps[0][1]], ["fs", "cp"], ["sha256sum", ":main.py"], ["exec", steps[3][1]],
-                     ["reset"]]
-    assert "master" in steps[0][1] and "boot.py" in steps[0][1]  # the filesystem's copies would shadow the frozen
-    answer({"sha256sum": digest, "import master.node": "ImportError: no module named 'master'"})
+    assert steps == [["exec", steps[0][1]], ["exec", steps[1][1]], ["fs", "cp"], ["sha256sum", ":main.py"], ["reset"]]
+    assert "sys.path[:] = ['.frozen']" in steps[0][1]  # only the frozen code answers: not /rom, not the filesystem
+    assert "master" in steps[1][1] and "boot.py" in steps[1][1]  # the filesystem's copies would shadow the frozen
+
+
+@pytest.mark.parametrize("said, words", [
+    ("frozen: none", "has not the master's firmware frozen in"),
+    ("frozen: " + "0" * 64, "built from other sources"),
+    ("", "has not the master's firmware frozen in"),
+])
+def test_a_board_without_this_frozen_firmware_is_told_and_left_as_it_was(fake_tools, said, words):
+    calls, answer = fake_tools
+    answer({"_build": said} if said else {})
     with pytest.raises(DdrError) as e:
         deploy.deploy("master", "/dev/ttyUSB1", say=lambda s: None, frozen=True)
-    assert "has not the master's firmware frozen in" in str(e.value) and "\n" not in str(e.value)
+    assert words in str(e.value) and "\n" not in str(e.value)
+    assert len(calls()) == 1  # the check alone: nothing removed or copied
+
+
+def test_an_image_with_both_boards_frozen_in_is_refused(tmp_path):
+    with pytest.raises(DdrError) as e:
+        deploy.check_firmware(firmware(tmp_path, body=b"MicroPython ESP8266 master/node.py slave/node.py"))
+    assert "both boards" in str(e.value)

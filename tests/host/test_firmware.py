@@ -57,3 +57,18 @@ def test_both_folders_must_be_where_the_container_can_see_them(tmp_path):
     with pytest.raises(DdrError) as e:
         firmware.build("master", src, dry_run=True, say=lambda s: None, home=tmp_path / "elsewhere")
     assert "must be under" in str(e.value) and "container" in str(e.value)
+
+
+def test_a_path_with_a_space_is_refused_before_anything_runs(tmp_path):
+    src = checkout(tmp_path / "my robot")
+    with pytest.raises(DdrError) as e:
+        firmware.build("master", src, dry_run=True, say=lambda s: None, home="/")
+    assert "space" in str(e.value)
+
+
+def test_the_frozen_manifest_freezes_the_sources_digest(tmp_path):
+    text = romfs.frozen_manifest("master", tmp_path)
+    stamp = tmp_path / "frozen-master" / "master" / "_build.py"
+    assert 'module("master/_build.py", base_path="frozen-master")' in text
+    assert "DIGEST = %r" % romfs.source_digest("master") in stamp.read_text()
+    assert romfs.source_digest("master") != romfs.source_digest("slave")

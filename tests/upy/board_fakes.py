@@ -38,6 +38,7 @@ class Clock:
         return s if s >= 0 else s + MASK + 1
 
     def advance_to(self, t_us):
+        assert 0 <= t_us <= MASK  # (ticks_add's arithmetic holds for offsets within one period: 17.9 min of runs)
         self.now_us = t_us
 
 
