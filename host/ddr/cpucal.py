@@ -93,7 +93,7 @@ def table(measured):
     }
 
 
-def measure(runs=3):
+def measure(runs=9):
     """The unix-port timings, the median of `runs` runs of the benchmark script per figure (a busy machine slows
     single runs; the ratio to the reference loops of the same run is what counts, so runs are scaled one by one)."""
     # a modest heap, as the board's: in a big one, code that allocates (floats, frames) measures slower and varies
