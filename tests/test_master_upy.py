@@ -131,7 +131,7 @@ def wired():
 
 
 # The master with Wi-Fi and the OLED from ROMFS, measured (docs/memory.md, "Master"): about 30.7 KB at board scale by
-# the 1.55 rule (29.0 KB on a 32-bit build configured like the board), against the 18 KB goal and the ~30-35 KB the
+# the 1.55 rule (28.9 KB on a 32-bit build configured like the board), against the 18 KB goal and the ~30-35 KB the
 # board has free after boot. Frozen into its MicroPython build it needs 17.2 KB there, inside the goal: so a master
 # with Wi-Fi ships frozen (`ddr firmware master`), which CI cannot measure (the 32-bit build needs MicroPython's
 # source). The ROMFS figure is held here so it does not grow; its 18 KB goal stays a strict expected failure.
