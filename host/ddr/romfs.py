@@ -55,7 +55,7 @@ def tool(name):
     return path
 
 
-_CHECKED = []  # BOARD_LIKE once probed
+_CHECKED = []  # type: list  # BOARD_LIKE once probed
 
 
 def interpreter():
