@@ -46,7 +46,7 @@ def firmware_digest(root=ROOT):
     for f in sorted((root / "firmware").rglob("*.py")):
         if f.parent.name in ("slave", "master", "common"):
             h.update(f.relative_to(root).as_posix().encode())
-            h.update(f.read_bytes())
+            h.update(f.read_bytes().replace(b"\r\n", b"\n"))  # (a checkout that converts line endings: the same code)
     return h.hexdigest()[:16]
 
 

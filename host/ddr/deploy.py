@@ -150,19 +150,23 @@ _FROZEN_CHECK = ("import sys\n"
                  "sys.path[:] = ['.frozen']\n"
                  "try:\n"
                  " import %s.node\n"
-                 " from %s import _build\n"
-                 " print('frozen: ' + _build.DIGEST)\n"
                  "except ImportError:\n"
-                 " print('frozen: none')\n")
+                 " print('frozen: none')\n"
+                 "else:\n"
+                 " try:\n"
+                 "  from %s import _build\n"
+                 "  print('frozen: ' + _build.DIGEST)\n"
+                 " except ImportError:\n"
+                 "  print('frozen: unstamped')\n")
 
 
-def deploy_commands(port, image, settings=None, frozen=None):
+def deploy_commands(port, image, settings=None, frozen=None, main=None):
     """The mpremote command lines `ddr deploy` runs for a built romfs.Image, in order, as (step, argv): the
     partition check, boot.py off (the first boot writes one, and it would run with Ctrl-C still on), the image,
     main.py (and the master's settings file), the checks, the reset. frozen: the board's name, when its firmware
     is frozen into the MicroPython build on it (`ddr firmware`): no partition and no image, a check that the
-    firmware imports instead."""
-    main = _main_py(image)
+    firmware imports instead (image may be None then, with `main` the main.py to copy)."""
+    main = main or _main_py(image)
     if frozen is None:
         steps = [("query", _mpremote(port, "romfs", "query")), ("boot.py", _mpremote(port, "exec", _CLEAN)),
                  ("image", _mpremote(port, "romfs", "deploy", str(image.path)))]
@@ -228,23 +232,25 @@ def deploy(board, port, dry_run=False, say=print, settings=None, frozen=False):
 
     if settings is not None:
         check_settings(board, settings)
-    image = romfs.build(board)
-    steps = deploy_commands(port, image, settings, board if frozen else None)
+    # (frozen: no image to build, which could refuse a firmware too big for the ROMFS partition; main.py as shipped)
+    image = None if frozen else romfs.build(board)
+    main = romfs.fs_main(board) if frozen else _main_py(image)
+    steps = deploy_commands(port, image, settings, board if frozen else None, main)
     if dry_run:
-        what = "%s: %d bytes (built)" % (image.path, image.size) if not frozen else \
+        what = "%s: %d bytes (built)" % (image.path, image.size) if image is not None else \
             "the %s's firmware frozen into the board's MicroPython (ddr firmware): main.py only" % board
         say("# %s; the board must be at its REPL (GPIO16 jumper fitted at reset)" % what)
         for _, c in steps:
             say(" ".join(_quote(a) for a in c))
         return steps
-    main = _main_py(image)
     for step, cmd in steps:
         if step == "query":
             out = _run(cmd, "asking the board for its ROMFS partition (fit the GPIO16 jumper and reset, docs/pins.md)",
                        timeout=30)
             m = _ROMFS.search(out)
             if not m:
-                raise DdrError("the board has no ROMFS partition: flash the FLASH_2M_ROMFS firmware (ddr flash)")
+                raise DdrError("the board has no ROMFS partition: flash the FLASH_2M_ROMFS firmware (ddr flash), or, if it "
+                               "runs a build with the %s frozen in (ddr firmware), deploy with --frozen" % board)
             if image.size > int(m.group(1)):
                 raise DdrError("%s is %d bytes, more than the board's %s-byte ROMFS partition" % (
                     image.path, image.size, m.group(1)))
@@ -266,6 +272,9 @@ def deploy(board, port, dry_run=False, say=print, settings=None, frozen=False):
             if "frozen: none" in out or "frozen: " not in out:
                 raise DdrError("the board's MicroPython has not the %s's firmware frozen in: flash the build `ddr "
                                "firmware %s` makes (ddr flash), or deploy without --frozen" % (board, board))
+            if "frozen: unstamped" in out:
+                raise DdrError("the board's frozen %s has no build stamp (a build older than `ddr firmware`'s): build "
+                               "it again (ddr firmware %s) and flash it" % (board, board))
             if "frozen: " + romfs.source_digest(board) not in out:
                 raise DdrError("the board's frozen %s was built from other sources than firmware/ now holds: build "
                                "it again (ddr firmware %s) and flash it" % (board, board))

@@ -74,7 +74,8 @@ def interpreter():
         except (OSError, subprocess.TimeoutExpired) as exc:
             raise DdrError("%s: %s" % (what, exc)) from None
         if p.stdout.split() != [str(2 ** 31 - 1), "esp8266like"]:
-            raise DdrError(what + ": it says %r" % (p.stdout.strip() or p.stderr.strip())[:80])
+            said = (p.stdout.strip() or p.stderr.strip() or "nothing").splitlines()[-1]
+            raise DdrError(what + ": it says %r" % said[:80])
         _CHECKED.append(BOARD_LIKE)
     return BOARD_LIKE
 
@@ -172,8 +173,17 @@ def source_digest(board):
     h = hashlib.sha256()
     for src, dst in manifest(board):
         if dst not in FS_FILES:
-            h.update(dst.encode() + b"\0" + (FIRMWARE / src).read_bytes() + b"\0")
+            # (line endings as LF: a checkout that converts them holds the same firmware)
+            h.update(dst.encode() + b"\0" + (FIRMWARE / src).read_bytes().replace(b"\r\n", b"\n") + b"\0")
     return h.hexdigest()
+
+
+def fs_main(board):
+    """The host file the board runs as main.py from its filesystem (its manifest's main.py entry)."""
+    mains = [src for src, dst in manifest(board) if dst == "main.py"]
+    if not mains:
+        raise DdrError("the %s manifest ships no main.py" % board)
+    return FIRMWARE / mains[0]
 
 
 def frozen_manifest(board="slave", where=BUILD, base=None):

@@ -145,7 +145,7 @@ def test_a_board_without_a_romfs_partition_is_told_to_flash(fake_tools):
     answer({"romfs query": "ROMFS is not enabled on this device"})
     with pytest.raises(DdrError) as e:
         deploy.deploy("slave", "/dev/ttyUSB1", say=lambda s: None)
-    assert "ddr flash" in str(e.value) and len(calls()) == 1
+    assert "ddr flash" in str(e.value) and "--frozen" in str(e.value) and len(calls()) == 1
 
 
 def test_the_deploy_dry_run_prints_exactly_the_command_lines(capsys, fake_tools):
@@ -254,6 +254,7 @@ def test_a_frozen_deploy_checks_the_firmware_first_then_copies_main_py(capsys, f
 @pytest.mark.parametrize("said, words", [
     ("frozen: none", "has not the master's firmware frozen in"),
     ("frozen: " + "0" * 64, "built from other sources"),
+    ("frozen: unstamped", "no build stamp"),
     ("", "has not the master's firmware frozen in"),
 ])
 def test_a_board_without_this_frozen_firmware_is_told_and_left_as_it_was(fake_tools, said, words):
