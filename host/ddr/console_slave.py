@@ -292,14 +292,17 @@ def _config(s, args):
 # what the slave reports -----------------------------------------------------------------------------------------
 
 def _fresh(s, msg_id, tries=10):
-    """The next msg_id to arrive (waiting in short steps of s.sleep, so a stepped simulator advances), or the
-    newest one already received, or None."""
+    """The newest msg_id once one more has arrived (waiting in short steps of s.sleep, so a stepped simulator
+    advances), or the newest one already received, or None. After the first to arrive the reader is given 50 ms to
+    take what is already on its way: a stepped simulator writes a whole step's frames at once, and the first of them
+    read is the oldest."""
     link = s.require_link()
     seen = link.received
     for _ in range(tries):
         msg = link.wait_for(lambda m: m.msg_id == msg_id, 0.05, seen=seen)
         if msg is not None:
-            return msg
+            link.wait_for(lambda m: False, 0.05)  # (a wait on the reader, not a sleep: nothing matches)
+            return link.latest.get(msg_id, msg)
         s.sleep(0.02)
     return link.latest.get(msg_id)
 
