@@ -77,13 +77,12 @@ def build(board, src, dry_run=False, say=print, home=None, uid=None):
         raise DdrError("no such board %r: master or slave" % board)
     src = Path(src).expanduser().resolve()
     check_source(src)
+    home = Path(home or Path.home()).resolve()
+    uid = os.getuid() if uid is None else uid
     for what, path in (("the MicroPython checkout", src), ("this repository", romfs.ROOT)):
         if any(c.isspace() for c in str(path)):
             raise DdrError("%s (%s) has a space in its path, which make cannot take in FROZEN_MANIFEST: move it" % (
                 what, path))
-    home = Path(home or Path.home()).resolve()
-    uid = os.getuid() if uid is None else uid
-    for what, path in (("the MicroPython checkout", src), ("this repository", romfs.ROOT)):
         if not _under(path, home):
             raise DdrError("%s (%s) must be under %s: the toolchain's container sees only that folder" % (
                 what, path, home))

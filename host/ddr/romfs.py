@@ -30,7 +30,7 @@ UNIX_ARCH = "x64"  # the unix port here; bytecode-only .mpy files are byte-ident
 # the board's own: no scale, and no boxed floats (REPR_C keeps them in the object).
 BOARD_LIKE = os.environ.get("DDR_MICROPYTHON") or None
 # BRIEF section 2, reference/esp8266.md section 12: the 64-bit unix port needs about 1.55x the board's heap (that
-# build measured 1.66-1.75x for the ROMFS runs: the rule errs high)
+# build measured 1.64-1.76x for the ROMFS runs: the rule errs high)
 UNIX_PER_BOARD = 1.0 if BOARD_LIKE else 1.55
 FREE_AFTER_BOOT = 30 * 1024  # bytes of GC heap free after boot on the ESP8266 (the low end of the 30-35 KB)
 BUDGET = 18 * 1024  # the firmware's share of it, at board scale (BRIEF section 8)

@@ -34,14 +34,12 @@ RUN_TICKS = 250  # 5 s of the goal at 50 Hz
 SAMPLE_TICKS = 10
 
 # The heap while a path is built: measured at the end of Path.__init__, its arrays made and the generator's lists
-# (of tuples, of coordinates) still alive in its caller. The wrapper is made here, before the baseline; node_run()
-# sets the globals and puts it in place of Path.__init__ for that one call.
+# (of tuples, of coordinates) still alive in its caller. The wrapper is made here, before the baseline;
+# measured_circle() sets the globals and puts it in place of Path.__init__ for that one call.
 _real_init = None
 _free0 = 0
 _path_peak = 0
-
-
-_stage = "heap_master layout path:"
+_stage = None
 
 
 def _measured_init(self, xs, ys, speeds):
@@ -52,6 +50,20 @@ def _measured_init(self, xs, ys, speeds):
     print(_stage)
     micropython.mem_info(1)
     print("heap_master layout end")
+
+
+def measured_circle(paths, pose, free0, stage):
+    """paths.circle(1.0) from `pose` (2 cm chords of 6.3 m: capped at the most a path may have), and the heap used
+    since free0 as its Path was built, its map printed as `stage`."""
+    global _real_init, _free0, _stage
+    _real_init = paths.Path.__init__
+    _free0 = free0
+    _stage = stage
+    paths.Path.__init__ = _measured_init
+    path = paths.circle(1.0, *pose)
+    paths.Path.__init__ = _real_init
+    _real_init = None
+    return path, _path_peak
 
 
 class FakeUart:
@@ -268,14 +280,8 @@ def node_run(image, wired=False):
     node.arm()
     t = run_ms(node, slave, clock, t, t + 200)
     assert node.mode == N.ARMED and slave.mode == M.ARMED, (node.mode, node.fault, slave.mode)
-    global _real_init, _free0
-    _real_init = paths.Path.__init__
-    _free0 = free0
-    paths.Path.__init__ = _measured_init
-    path = paths.circle(1.0, *node.pose())  # 2 cm chords of 6.3 m: capped at the most a path may have
-    paths.Path.__init__ = _real_init
-    _real_init = None
-    used_path = _path_peak - helper
+    path, used_path = measured_circle(paths, node.pose(), free0, "heap_master layout path:")
+    used_path -= helper
     assert path.n == paths.MAX_POINTS, path.n
     g = node.planner.curve(node.pose(), path, "circle")
     assert node.go(g) == M.OK
@@ -298,14 +304,8 @@ def node_run(image, wired=False):
     g = None
     used_replan = 0
     if not wired:  # a host's CURVE frame while the goal runs: the heap while the new path is built, the old alive
-        global _stage
-        _stage = "heap_master layout replan:"
-        _real_init = paths.Path.__init__
-        paths.Path.__init__ = _measured_init
-        path = paths.circle(1.0, *node.pose())
-        paths.Path.__init__ = _real_init
-        _real_init = None
-        used_replan = _path_peak - helper
+        path, used_replan = measured_circle(paths, node.pose(), free0, "heap_master layout replan:")
+        used_replan -= helper
         assert node.go(node.planner.curve(node.pose(), path, "circle")) == M.OK
         path = None
         t = run_ms(node, slave, clock, t, t + 200)
